@@ -1,0 +1,31 @@
+# plans-py: `make demo` runs the pipeline end to end on a small config; `make test` runs the tests.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: install test test-slow lint demo reproduce benchmarks clean
+
+$(STAMP): pyproject.toml scripts/install.sh
+	scripts/install.sh $(VENV)
+	touch $(STAMP)
+
+install: $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -m slow
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check src tests benchmarks
+
+demo: $(STAMP)
+	$(VENV)/bin/plans generate karel runs/demo/karel --num-train 200 --num-test 50 --num-val 50
+	$(VENV)/bin/plans show runs/demo/karel 1 --out runs/demo/program1.png
+
+benchmarks: $(STAMP)
+	$(PY) benchmarks/generate.py
+
+clean:
+	rm -rf runs .pytest_cache

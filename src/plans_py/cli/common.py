@@ -1,0 +1,44 @@
+"""Helpers shared by the subcommands: clean error lines and progress bars."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from plans_py.data.dataset import DatasetError
+
+# Errors whose message already tells the user what is wrong and where: shown as one line.
+USER_ERRORS: tuple[type[BaseException], ...] = (DatasetError, ValueError, FileNotFoundError, OSError)
+
+
+def run_cli(group: click.Group) -> None:
+    try:
+        group.main(standalone_mode=False)
+    except click.exceptions.Abort:
+        click.echo("Aborted (re-run the same command to continue where it stopped).", err=True)
+        sys.exit(130)
+    except click.ClickException as error:
+        error.show()
+        sys.exit(error.exit_code)
+    except KeyboardInterrupt:
+        click.echo("Interrupted (re-run the same command to continue where it stopped).", err=True)
+        sys.exit(130)
+    except USER_ERRORS as error:
+        click.echo(f"Error: {error}", err=True)
+        sys.exit(1)
+
+
+class Progress:
+    """A tqdm bar driven by 'n done so far' callbacks."""
+
+    def __init__(self, total: int, description: str) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, desc=description, unit="prog", dynamic_ncols=True, file=sys.stderr)
+
+    def __call__(self, done: int) -> None:
+        self.bar.update(done - self.bar.n)
+
+    def close(self) -> None:
+        self.bar.close()

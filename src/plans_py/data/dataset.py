@@ -1,0 +1,232 @@
+"""Reading demo2program datasets (`data.hdf5` + `id.txt`, benchmark.md 3 and 5.12), ours or published.
+
+Reading is tolerant where the original was sloppy (float64 or bool `per`, int16 frames, bytes
+strings, h5py-2 style scalars) and strict where it matters: a missing group or field, a wrong shape
+or a vocabulary of the wrong size fails with `DatasetError` naming the file, group and field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from plans_py.data.defaults import SPLIT_SHUFFLE_SEED, SPLITS
+from plans_py.dsl.vocab import KAREL, VIZDOOM, Vocabulary
+
+DATA_FILE = "data.hdf5"
+ID_FILE = "id.txt"
+
+
+class DatasetError(ValueError):
+    """A file that is not a (complete) demo2program dataset."""
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Field names of one environment's dataset groups."""
+
+    env: str
+    vocab: Vocabulary
+    perception_field: str  # `per` (Karel) or `p_v_h` (ViZDoom)
+    state_shape_keys: tuple[str, ...]  # data_info keys of the frame shape, empty if fixed
+
+
+KAREL_LAYOUT = Layout("karel", KAREL, "per", ())
+VIZDOOM_LAYOUT = Layout("vizdoom", VIZDOOM, "p_v_h", ("s_h_h", "s_h_w", "s_h_c"))
+LAYOUTS = {layout.vocab.num_tokens: layout for layout in (KAREL_LAYOUT, VIZDOOM_LAYOUT)}
+
+
+@dataclass(frozen=True)
+class DemoSet:
+    """The seen or the unseen demonstrations of one program, padded to their longest."""
+
+    states: np.ndarray  # [n, T, ...frame]
+    lengths: np.ndarray  # [n] number of states (actions + 1)
+    actions: np.ndarray  # [n, T - 1] action indices, zero padded
+    perceptions: np.ndarray  # [n, T, P] bool, zero rows after the end
+
+    def __len__(self) -> int:
+        return len(self.lengths)
+
+    def demo_actions(self, i: int) -> list[int]:
+        return [int(a) for a in self.actions[i, : int(self.lengths[i]) - 1]]
+
+    def demo_perceptions(self, i: int) -> list[list[bool]]:
+        return self.perceptions[i, : int(self.lengths[i])].astype(bool).tolist()
+
+
+@dataclass(frozen=True)
+class ProgramRecord:
+    id: str
+    program: np.ndarray  # token ids
+    seen: DemoSet
+    unseen: DemoSet
+    extra: dict[str, np.ndarray]
+
+
+def read_scalar(value) -> object:
+    """A 0-d dataset or attribute as a Python value (bytes decoded)."""
+    value = value[()] if isinstance(value, h5py.Dataset) else value
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind in "SO":
+            return [v.decode() if isinstance(v, bytes) else v for v in value.tolist()]
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def split_ids(ids: list[str], num_train: int, num_test: int, num_val: int) -> dict[str, list[str]]:
+    """dataset_karel.py `all_ids`: id.txt blocks, each shuffled by one RandomState(123) in order
+    train, test, val (benchmark.md 3.4), as in a fresh process."""
+    rng = np.random.RandomState(SPLIT_SHUFFLE_SEED)
+    bounds = {"train": (0, num_train), "test": (num_train, num_train + num_test),
+              "val": (num_train + num_test, num_train + num_test + num_val)}
+    splits = {}
+    for name in SPLITS:
+        block = list(ids[bounds[name][0] : bounds[name][1]])
+        rng.shuffle(block)
+        splits[name] = block
+    return splits
+
+
+class Dataset:
+    """A demo2program dataset directory. Use as a context manager or call `close()`."""
+
+    def __init__(self, directory: str | Path) -> None:
+        self.directory = Path(directory)
+        self.path = self.directory / DATA_FILE
+        id_path = self.directory / ID_FILE
+        for required in (self.path, id_path):
+            if not required.exists():
+                raise DatasetError(f"{required}: missing; a dataset directory holds {DATA_FILE} and {ID_FILE}")
+        try:
+            self.file = h5py.File(self.path, "r")
+        except OSError as error:
+            raise DatasetError(f"{self.path}: not a readable HDF5 file ({error})") from None
+        self.ids = [line.strip() for line in id_path.read_text().splitlines() if line.strip()]
+        if "data_info" not in self.file:
+            raise DatasetError(f"{self.path}: group 'data_info' is missing")
+        self.info = {key: read_scalar(value) for key, value in self.file["data_info"].items()}
+        num_tokens = self.info_int("num_program_tokens")
+        if num_tokens not in LAYOUTS:
+            known = ", ".join(f"{n} ({layout.env})" for n, layout in LAYOUTS.items())
+            raise DatasetError(
+                f"{self.path}: data_info/num_program_tokens is {num_tokens}; expected one of {known}"
+            )
+        self.layout = LAYOUTS[num_tokens]
+        num_actions = self.info_int("num_action_tokens")
+        if num_actions != self.vocab.num_actions:
+            raise DatasetError(
+                f"{self.path}: data_info/num_action_tokens is {num_actions}; "
+                f"the {self.env} vocabulary has {self.vocab.num_actions} actions"
+            )
+        total = sum(self.info_int(f"num_{split}") for split in SPLITS)
+        if total != len(self.ids):
+            raise DatasetError(
+                f"{id_path}: {len(self.ids)} ids, but data_info num_train + num_test + num_val = {total}"
+            )
+
+    # -- metadata -------------------------------------------------------------------------------------
+
+    @property
+    def env(self) -> str:
+        return self.layout.env
+
+    @property
+    def vocab(self) -> Vocabulary:
+        return self.layout.vocab
+
+    def info_int(self, key: str) -> int:
+        if key not in self.info:
+            raise DatasetError(f"{self.path}: field 'data_info/{key}' is missing")
+        return int(self.info[key])
+
+    @property
+    def max_demo_length(self) -> int:
+        return self.info_int("max_demo_length")
+
+    @property
+    def num_seen(self) -> int:
+        return self.info_int("num_demo_per_program")
+
+    @property
+    def num_unseen(self) -> int:
+        return self.info_int("num_test_demo_per_program")
+
+    def split(self, name: str) -> list[str]:
+        if name not in SPLITS:
+            raise DatasetError(f"unknown split {name!r}; expected one of {', '.join(SPLITS)}")
+        counts = [self.info_int(f"num_{s}") for s in SPLITS]
+        return split_ids(self.ids, *counts)[name]
+
+    # -- programs -------------------------------------------------------------------------------------
+
+    def field(self, program_id: str, name: str) -> np.ndarray:
+        if program_id not in self.file:
+            raise DatasetError(f"{self.path}: group {program_id!r} (listed in {ID_FILE}) is missing")
+        group = self.file[program_id]
+        if name not in group:
+            raise DatasetError(f"{self.path}: group {program_id!r}: field {name!r} is missing")
+        return group[name][()]
+
+    def _demo_set(self, program_id: str, prefix: str, expected: int, with_states: bool) -> DemoSet:
+        lengths = self.field(program_id, f"{prefix}s_h_len").astype(np.int64)
+        actions = self.field(program_id, f"{prefix}a_h").astype(np.int64)
+        perceptions = self.field(program_id, f"{prefix}{self.layout.perception_field}").astype(bool)
+        where = f"{self.path}: group {program_id!r}"
+        if lengths.shape != (expected,):
+            raise DatasetError(
+                f"{where}: field '{prefix}s_h_len' has shape {list(lengths.shape)}, expected [{expected}]"
+            )
+        longest = int(lengths.max())
+        if actions.ndim != 2 or actions.shape[0] != expected or actions.shape[1] < longest - 1:
+            raise DatasetError(
+                f"{where}: field '{prefix}a_h' has shape {list(actions.shape)}, expected [{expected}, >= {longest - 1}]"
+            )
+        if perceptions.shape[:1] != (expected,) or perceptions.shape[-1] != self.vocab.num_perceptions:
+            raise DatasetError(
+                f"{where}: field '{prefix}{self.layout.perception_field}' has shape {list(perceptions.shape)}, "
+                f"expected [{expected}, T, {self.vocab.num_perceptions}]"
+            )
+        if (actions >= self.vocab.num_actions).any() or (actions < 0).any():
+            raise DatasetError(f"{where}: field '{prefix}a_h' holds action ids outside 0..{self.vocab.num_actions - 1}")
+        states = self.field(program_id, f"{prefix}s_h") if with_states else np.zeros((expected, 0))
+        if with_states and (states.ndim < 3 or states.shape[0] != expected or states.shape[1] < longest):
+            raise DatasetError(
+                f"{where}: field '{prefix}s_h' has shape {list(states.shape)}, expected [{expected}, >= {longest}, ...]"
+            )
+        return DemoSet(states, lengths, actions, perceptions)
+
+    def program_tokens(self, program_id: str) -> list[int]:
+        tokens = self.field(program_id, "program").astype(np.int64)
+        if tokens.ndim != 1 or (tokens < 0).any() or (tokens >= self.vocab.num_tokens).any():
+            raise DatasetError(
+                f"{self.path}: group {program_id!r}: field 'program' must be a 1-d array of token ids "
+                f"in 0..{self.vocab.num_tokens - 1}"
+            )
+        return tokens.tolist()
+
+    def record(self, program_id: str, with_states: bool = True) -> ProgramRecord:
+        seen = self._demo_set(program_id, "", self.num_seen, with_states)
+        unseen = self._demo_set(program_id, "test_", self.num_unseen, with_states)
+        extra = {
+            name: self.file[program_id][name][()]
+            for name in self.file[program_id]
+            if "init_pos" in name
+        }
+        return ProgramRecord(program_id, np.asarray(self.program_tokens(program_id)), seen, unseen, extra)
+
+    def close(self) -> None:
+        self.file.close()
+
+    def __enter__(self) -> Dataset:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

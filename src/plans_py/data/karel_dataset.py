@@ -1,0 +1,334 @@
+"""Writing a Karel dataset in the demo2program layout, resumably (`plans generate karel`).
+
+Generation runs in shards of `SHARD_SIZE` programs. After each shard, its HDF5 file and then a
+checkpoint (the random streams, the set of accepted programs) are written atomically, so an
+interrupted run continues from the last shard with the same numbers it would have drawn. When all
+shards exist they are merged into `data.hdf5`, and `id.txt` and `generation.json` are written.
+
+`workers=1` (the default) is bit-exact with demo2program. `workers>1` gives every shard its own
+random streams (seeded from (seed, shard)), generated in parallel; cross-shard duplicates are
+dropped at merge time and replaced by further shards. That dataset is valid but not identical to the
+original one, and its splits are not drawn from one depleting stream (benchmark.md 2.7-bis).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import json
+import shutil
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from plans_py.data.dataset import DATA_FILE, ID_FILE
+from plans_py.data.defaults import KarelDatasetConfig
+from plans_py.data.karel_generator import Demo, GeneratedProgram, GeneratorStreams, generate
+from plans_py.data.numpy_draws import WordStream
+from plans_py.dsl.syntax import parse, to_ids
+from plans_py.dsl.vocab import KAREL
+from plans_py.envs.karel import perceive, rollout
+from plans_py.files import atomic_path, write_json_atomic, write_text_atomic
+from plans_py.provenance import provenance
+
+SHARD_SIZE = 500
+PARTIAL_DIR = ".partial"
+CHECKPOINT = "checkpoint.json"
+STREAMS = "streams.npz"
+GENERATION_INFO = "generation.json"
+COMPRESSION = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+
+
+# -- arrays of one program ---------------------------------------------------------------------------
+
+
+def demo_arrays(demos: Sequence[Demo]) -> dict[str, np.ndarray]:
+    """s_h, s_h_len, a_h, a_h_len and per of a demo set, padded to its longest demo (benchmark.md 3.2)."""
+    longest = max(demo.num_states for demo in demos)
+    first = demos[0].initial
+    s_h = np.zeros((len(demos), longest, first.height, first.width, 16), dtype=bool)
+    per = np.zeros((len(demos), longest, KAREL.num_perceptions), dtype=bool)
+    a_h = np.zeros((len(demos), longest - 1), dtype=np.int8)
+    for i, demo in enumerate(demos):
+        for t, state in enumerate(rollout(demo.initial, demo.actions)):
+            s_h[i, t] = state.to_tensor()
+            per[i, t] = perceive(state)
+        a_h[i, : len(demo.actions)] = demo.actions
+    s_h_len = np.array([demo.num_states for demo in demos], dtype=np.int16)
+    return {"s_h": s_h, "s_h_len": s_h_len, "a_h": a_h, "a_h_len": s_h_len - 1, "per": per}
+
+
+def write_program(parent: h5py.Group, name: str, program: GeneratedProgram) -> None:
+    group = parent.create_group(name)
+    group.create_dataset("program", data=np.array(to_ids(parse(program.code, KAREL), KAREL), dtype=np.int8))
+    for prefix, demos in (("", program.seen), ("test_", program.unseen)):
+        for field, values in demo_arrays(demos).items():
+            options = COMPRESSION if values.ndim >= 2 else {}
+            group.create_dataset(prefix + field, data=values, **options)
+
+
+def write_data_info(file: h5py.File, config: KarelDatasetConfig, max_demo_length: int, max_program_length: int) -> None:
+    info = file.create_group("data_info")
+    values = {
+        "max_demo_length": max_demo_length,
+        "dsl_type": "prob",
+        "max_program_length": max_program_length,
+        "num_program_tokens": KAREL.num_tokens,
+        "num_demo_per_program": config.num_demo_per_program,
+        "num_action_tokens": KAREL.num_actions,
+        "num_train": config.num_train,
+        "num_test": config.num_test,
+        "num_val": config.num_val,
+        "num_test_demo_per_program": config.num_test_demo_per_program,
+    }
+    for key, value in values.items():
+        info.create_dataset(key, data=value)
+
+
+# -- shards --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ShardSummary:
+    """What the merge needs to know of a shard without reopening every group."""
+
+    codes: tuple[str, ...]
+    max_seen_length: tuple[int, ...]
+
+
+def write_shard(path: Path, programs: Sequence[GeneratedProgram]) -> ShardSummary:
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as file:
+        for position, program in enumerate(programs):
+            write_program(file, str(position), program)
+        file.attrs["codes"] = json.dumps([p.code for p in programs])
+    return ShardSummary(
+        tuple(p.code for p in programs), tuple(max(d.num_states for d in p.seen) for p in programs)
+    )
+
+
+def read_shard_summary(path: Path) -> ShardSummary:
+    with h5py.File(path, "r") as file:
+        codes = tuple(json.loads(file.attrs["codes"]))
+        lengths = tuple(int(file[str(i)]["s_h_len"][()].max()) for i in range(len(codes)))
+    return ShardSummary(codes, lengths)
+
+
+def _parallel_shard(config: KarelDatasetConfig, shard: int, path: Path) -> ShardSummary:
+    """One independent shard for workers > 1 (its own streams, in-shard de-duplication only)."""
+    streams = GeneratorStreams(
+        *(WordStream(np.random.RandomState([config.seed, shard, stream])) for stream in range(3))
+    )
+    size = min(SHARD_SIZE, config.num_total)
+    shard_config = _with_total(config, size)
+    return write_shard(path, list(generate(shard_config, streams)))
+
+
+def _with_total(config: KarelDatasetConfig, total: int) -> KarelDatasetConfig:
+    values = asdict(config)
+    values.update(num_train=total, num_test=0, num_val=0)
+    return KarelDatasetConfig(**values)
+
+
+# -- the whole job -------------------------------------------------------------------------------------
+
+
+class GenerationMismatch(ValueError):
+    """OUT_DIR holds a partial run made with other settings."""
+
+
+def _checkpoint_settings(config: KarelDatasetConfig, workers: int) -> dict:
+    return {"config": asdict(config), "mode": "bit-exact" if workers == 1 else "parallel"}
+
+
+def generate_dataset(
+    out_dir: str | Path,
+    config: KarelDatasetConfig,
+    workers: int = 1,
+    progress: Callable[[int], None] | None = None,
+) -> Path:
+    """Generate (or finish generating) a dataset into `out_dir`; returns the data file path.
+
+    `progress(n)` is called with the number of programs completed so far.
+    """
+    out_dir = Path(out_dir)
+    data_path = out_dir / DATA_FILE
+    info_path = out_dir / GENERATION_INFO
+    partial = out_dir / PARTIAL_DIR
+    settings = _checkpoint_settings(config, workers)
+    if info_path.exists() and data_path.exists():
+        done = json.loads(info_path.read_text())
+        if done.get("settings") != settings:
+            raise GenerationMismatch(
+                f"{out_dir} already holds a dataset made with other settings ({info_path}); "
+                "choose another directory"
+            )
+        if progress:
+            progress(config.num_total)
+        return data_path
+    partial.mkdir(parents=True, exist_ok=True)
+    checkpoint_path = partial / CHECKPOINT
+    if checkpoint_path.exists():
+        checkpoint = json.loads(checkpoint_path.read_text())
+        if checkpoint["settings"] != settings:
+            diffs = [
+                f"{key}: {checkpoint['settings']['config'].get(key)!r} -> {value!r}"
+                for key, value in settings["config"].items()
+                if checkpoint["settings"]["config"].get(key) != value
+            ]
+            if checkpoint["settings"]["mode"] != settings["mode"]:
+                diffs.append(f"mode: {checkpoint['settings']['mode']} -> {settings['mode']}")
+            raise GenerationMismatch(
+                f"{out_dir} holds a partial dataset made with other settings ({'; '.join(diffs)}); "
+                "re-run with the same options, or use another directory"
+            )
+    else:
+        checkpoint = {"settings": settings, "shards": [], "programs": 0}
+    # Shards newer than the checkpoint are leftovers of an interrupted write.
+    known = set(checkpoint["shards"])
+    for stray in partial.glob("shard_*.h5"):
+        if stray.name not in known:
+            stray.unlink()
+    if workers == 1:
+        _run_sequential(partial, config, checkpoint, progress)
+    else:
+        _run_parallel(partial, config, checkpoint, workers, progress)
+    _merge(out_dir, partial, config, checkpoint, settings)
+    shutil.rmtree(partial)
+    return data_path
+
+
+def _save_checkpoint(partial: Path, checkpoint: dict, stream_state: dict | None) -> None:
+    if stream_state is not None:
+        arrays = {
+            f"{name}/{key}": np.asarray(value)
+            for name, fields in stream_state.items()
+            for key, value in fields.items()
+        }
+        with atomic_path(partial / STREAMS) as tmp, open(tmp, "wb") as handle:
+            np.savez(handle, **arrays)
+    write_json_atomic(partial / CHECKPOINT, checkpoint)
+
+
+def _load_streams(partial: Path, seed: int) -> GeneratorStreams:
+    streams = GeneratorStreams.from_seed(seed)
+    with np.load(partial / STREAMS) as arrays:
+        state: dict[str, dict] = {}
+        for key in arrays.files:
+            name, field = key.split("/")
+            value = arrays[key]
+            state.setdefault(name, {})[field] = value if field in ("key", "pending") else value.item()
+    streams.set_state(state)
+    return streams
+
+
+def _run_sequential(partial: Path, config: KarelDatasetConfig, checkpoint: dict, progress) -> None:
+    done = checkpoint["programs"]
+    if done >= config.num_total:
+        return
+    if done:
+        streams = _load_streams(partial, config.seed)
+        codes: set[str] = set()
+        for name in checkpoint["shards"]:
+            codes.update(read_shard_summary(partial / name).codes)
+    else:
+        streams, codes = GeneratorStreams.from_seed(config.seed), set()
+    if progress:
+        progress(done)
+    # Shards are written by a second process while this one goes on generating; a shard's checkpoint
+    # (with the stream state captured when its last program was drawn) follows once it is on disk.
+    pending: tuple[concurrent.futures.Future, str, int, dict] | None = None
+
+    def settle() -> None:
+        future, name, programs, stream_state = pending
+        future.result()
+        checkpoint["shards"].append(name)
+        checkpoint["programs"] = programs
+        _save_checkpoint(partial, checkpoint, stream_state)
+        if progress:
+            progress(programs)
+
+    batch: list[GeneratedProgram] = []
+    with concurrent.futures.ProcessPoolExecutor(1) as writer:
+        for program in generate(config, streams, codes, start_index=done):
+            batch.append(program)
+            if len(batch) == SHARD_SIZE or program.index == config.num_total - 1:
+                name = f"shard_{len(checkpoint['shards']) + (pending is not None):05d}.h5"
+                future = writer.submit(write_shard, partial / name, batch)
+                if pending is not None:
+                    settle()
+                pending = (future, name, program.index + 1, streams.get_state())
+                batch = []
+        if pending is not None:
+            settle()
+
+
+def _run_parallel(partial: Path, config: KarelDatasetConfig, checkpoint: dict, workers: int, progress) -> None:
+    def distinct_programs() -> int:
+        seen: set[str] = set()
+        for name in checkpoint["shards"]:
+            seen.update(read_shard_summary(partial / name).codes)
+        return len(seen)
+
+    have = distinct_programs()
+    if progress:
+        progress(min(have, config.num_total))
+    next_shard = 1 + max((int(n[6:11]) for n in checkpoint["shards"]), default=-1)
+    with concurrent.futures.ProcessPoolExecutor(workers) as pool:
+        while have < config.num_total:
+            missing = config.num_total - have
+            count = max(1, -(-missing // SHARD_SIZE))
+            shards = range(next_shard, next_shard + count)
+            futures = {
+                shard: pool.submit(_parallel_shard, config, shard, partial / f"shard_{shard:05d}.h5")
+                for shard in shards
+            }
+            for shard in shards:  # record in shard order so that the merge order is reproducible
+                futures[shard].result()
+                checkpoint["shards"].append(f"shard_{shard:05d}.h5")
+                checkpoint["programs"] = distinct_programs()
+                _save_checkpoint(partial, checkpoint, stream_state=None)
+                if progress:
+                    progress(min(checkpoint["programs"], config.num_total))
+            next_shard += count
+            have = checkpoint["programs"]
+
+
+def _merge(out_dir: Path, partial: Path, config: KarelDatasetConfig, checkpoint: dict, settings: dict) -> None:
+    """Copy the shards' groups into data.hdf5 under their demo2program ids, in order."""
+    ids: list[str] = []
+    seen: set[str] = set()
+    longest_demo, longest_program = 0, 0
+    with atomic_path(out_dir / DATA_FILE) as tmp, h5py.File(tmp, "w") as out:
+        for name in checkpoint["shards"]:
+            summary = read_shard_summary(partial / name)
+            with h5py.File(partial / name, "r") as shard:
+                for position, (code, max_len) in enumerate(zip(summary.codes, summary.max_seen_length, strict=True)):
+                    if code in seen or len(ids) == config.num_total:
+                        continue
+                    seen.add(code)
+                    num_tokens = len(code.split())
+                    group_id = f"no_{len(ids)}_prog_len_{num_tokens}_max_s_h_len_{max_len}"
+                    shard.copy(shard[str(position)], out, name=group_id)
+                    ids.append(group_id)
+                    longest_demo = max(longest_demo, max_len)
+                    longest_program = max(longest_program, num_tokens)
+        if len(ids) != config.num_total:
+            raise RuntimeError(f"internal: merged {len(ids)} programs, expected {config.num_total}")
+        write_data_info(out, config, longest_demo, longest_program)
+    write_text_atomic(out_dir / ID_FILE, "".join(f"{i}\n" for i in ids))
+    write_json_atomic(
+        out_dir / GENERATION_INFO,
+        provenance("plans generate karel", settings=settings, seed=config.seed, num_programs=len(ids)),
+    )
+
+
+def iter_codes(out_dir: str | Path) -> Iterator[str]:
+    """Program strings of a finished dataset, in id order (for quick checks)."""
+    from plans_py.data.dataset import Dataset
+    from plans_py.dsl.syntax import to_string
+
+    with Dataset(out_dir) as dataset:
+        for program_id in dataset.ids:
+            yield to_string(parse(dataset.program_tokens(program_id), KAREL))
