@@ -1,0 +1,1 @@
+"""Dataset generation, the demo2program HDF5 layout, and training arrays."""

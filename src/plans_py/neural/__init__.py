@@ -1,0 +1,1 @@
+"""Spec-inference networks (PyTorch): models, training, inference."""

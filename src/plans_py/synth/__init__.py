@@ -1,0 +1,1 @@
+"""The rule-based synthesizer: specifications, filtering, sketches, solver backends, search."""
