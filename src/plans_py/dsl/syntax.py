@@ -43,6 +43,7 @@ class _Parser:
         self.pos = 0
         self.actions = set(vocab.actions)
         self.repeat_tokens = {f"R={n}": n for n in vocab.repeat_counts}
+        self.statement_starts = self.actions | {"WHILE", "REPEAT", "IF", "IFELSE"}
         # Longest perceptions first so that a multi-token percept is never cut short.
         self.percepts = sorted(vocab.perceptions, key=len, reverse=True)
 
@@ -67,8 +68,8 @@ class _Parser:
     def block(self, closer: str) -> Block:
         stmts = [self.stmt()]
         while self.peek() != closer:
-            if self.peek() is None:
-                raise ParseError(self.pos, repr(closer), None)
+            if self.peek() not in self.statement_starts:
+                raise ParseError(self.pos, f"a statement or {closer!r}", self.peek())
             stmts.append(self.stmt())
         return tuple(stmts)
 
