@@ -25,7 +25,7 @@ import numpy as np
 
 from plans_py.data.defaults import KarelDatasetConfig
 from plans_py.data.karel_programs import sample_program_tokens
-from plans_py.data.karel_states import draw_state
+from plans_py.data.karel_states import draw_state, skip_states
 from plans_py.data.numpy_draws import WordStream
 from plans_py.dsl.analysis import action_count_bounds
 from plans_py.dsl.ast import Program
@@ -99,13 +99,14 @@ def collect_demos(
     hopeless = low > max_actions or (high is not None and high < min_actions)
     if hopeless and max_trials is None:
         raise ValueError(f"program can never give a valid demonstration: {program}")
+    if hopeless:
+        skip_states(stream, max_trials, config.height, config.width, config.wall_prob)
+        return []
     compiled = compile_program(program, KAREL, Budget.GENERATION)
     demos: list[Demo] = []
     trials = range(max_trials) if max_trials is not None else itertools.count()
     for _ in trials:
         draw = draw_state(stream, config.height, config.width, config.wall_prob, config.marker_prob)
-        if hopeless:
-            continue
         # Stopping after max_actions + 1 actions changes nothing: such a run is rejected anyway.
         run = compiled.run(draw.world(), max_actions=max_actions)
         if run.ok and len(run.actions) >= min_actions:

@@ -15,7 +15,7 @@ when someone reads it (`LazyWalls`, `LazyMarkers`); `StateDraw.to_state` materia
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from plans_py.data.numpy_draws import WordStream
 from plans_py.envs.karel import KarelState, KarelWorld
@@ -61,9 +61,8 @@ class LazyMarkers:
         return int(((a >> 5) * _TWO_26 + (b >> 6)) / _TWO_53 > self.threshold)
 
 
-@dataclass(frozen=True)
-class StateDraw:
-    """One drawn initial state, still lazy."""
+class StateDraw(NamedTuple):
+    """One drawn initial state, still lazy (a NamedTuple: the generator makes ~30 million)."""
 
     height: int
     width: int
@@ -128,3 +127,26 @@ def sample_state(
 ) -> KarelState:
     """A random initial state, as `generate_single_state` draws it."""
     return draw_state(stream, height, width, wall_prob, marker_prob).to_state()
+
+
+def skip_states(stream: WordStream, count: int, height: int = 8, width: int = 8, wall_prob: float = 0.1) -> None:
+    """Consume `count` states' words without building anything (for programs that cannot succeed)."""
+    cells = height * width
+    border = _border(height, width)
+    threshold = 1 - wall_prob
+    for _ in range(count):
+        stream.reserve(4 * cells + 64)
+        words, base = stream.view, stream.pos
+        stream.pos += 2 * cells
+        while True:
+            row = stream.randint(height)
+            col = stream.randint(width)
+            cell = row * width + col
+            if border[cell]:
+                continue
+            a, b = words[base + 2 * cell], words[base + 2 * cell + 1]
+            if ((a >> 5) * _TWO_26 + (b >> 6)) / _TWO_53 <= threshold:
+                break
+        stream.randint(4)
+        stream.reserve(2 * cells)
+        stream.pos += 2 * cells
