@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-slow lint demo reproduce benchmarks clean
+.PHONY: install test test-slow lint demo reproduce benchmarks clean docker
 
 $(STAMP): pyproject.toml scripts/install.sh
 	scripts/install.sh $(VENV)
@@ -29,3 +29,6 @@ benchmarks: $(STAMP)
 
 clean:
 	rm -rf runs .pytest_cache
+
+docker:
+	docker build -f docker/Dockerfile -t plans-py .

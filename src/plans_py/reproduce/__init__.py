@@ -1,0 +1,1 @@
+"""`plans reproduce`: every stage of the pipeline from one config, resumable, ending in a report."""
