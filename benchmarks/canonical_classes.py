@@ -1,0 +1,41 @@
+"""Count demo2program canonical classes among a dataset's first N ground-truth programs.
+
+benchmark.md 4.3 / 7 (E1): the first 2,000 programs of the default seed-123 stream form 1,969 classes.
+
+    python benchmarks/canonical_classes.py DATASET_DIR [--first 2000]
+
+Make the dataset with `plans generate` or, in Python,
+`generate_dataset(DIR, KarelDatasetConfig(num_train=2000, num_test=0, num_val=0))`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from plans_py.data.dataset import Dataset
+from plans_py.dsl.canonical import canonical_classes
+from plans_py.dsl.syntax import parse, to_string
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("dataset_dir")
+    parser.add_argument("--first", type=int, default=2000)
+    args = parser.parse_args()
+    with Dataset(args.dataset_dir) as dataset:
+        programs = [parse(dataset.program_tokens(i), dataset.vocab) for i in dataset.ids[: args.first]]
+        vocab = dataset.vocab
+    start = time.perf_counter()
+    classes = canonical_classes(programs, vocab)
+    elapsed = time.perf_counter() - start
+    strings = {to_string(p) for p in programs}
+    shared = [c for c in classes if len({to_string(programs[i]) for i in c}) >= 2]
+    print(f"programs: {len(programs)}  distinct strings: {len(strings)}  canonical classes: {len(classes)}  "
+          f"classes with >= 2 distinct strings: {len(shared)}  ({elapsed:.2f} s)")
+    for members in shared[:5]:
+        print("  " + "  ==  ".join(sorted({to_string(programs[i])[11:-3] for i in members})))
+
+
+if __name__ == "__main__":
+    main()
