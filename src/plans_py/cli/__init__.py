@@ -7,6 +7,8 @@ import click
 
 from plans_py import __version__
 from plans_py.cli.common import run_cli
+from plans_py.cli.compare import compare
+from plans_py.cli.evaluate import evaluate
 from plans_py.cli.generate import generate
 from plans_py.cli.show import show
 
@@ -26,6 +28,8 @@ def cli() -> None:
 
 cli.add_command(generate)
 cli.add_command(show)
+cli.add_command(evaluate)
+cli.add_command(compare)
 
 
 def main() -> None:

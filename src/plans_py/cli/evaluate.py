@@ -1,0 +1,75 @@
+"""`plans evaluate`: accuracies of a solutions file against a dataset split, written to results.json."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import click
+
+
+@click.command()
+@click.argument("dataset_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.argument("solutions", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=Path("results.json"),
+              show_default=True, help="Where to write the results (JSON, written atomically).")
+@click.option("--split", type=click.Choice(["train", "test", "val"]), default="test", show_default=True,
+              help="The dataset split the solutions were computed on.")
+@click.option("--label", help="Column label for `plans compare` (default: backend, profile and filter).")
+@click.option("--semantic/--no-semantic", default=True, show_default=True,
+              help="Also check semantic equivalence with the ground truth (Karel only).")
+@click.option("--semantic-max-actions", type=click.IntRange(1), default=None,
+              help="Action bound of the equivalence check [default: 19, the longest demonstration].")
+@click.option("--semantic-max-nodes", type=click.IntRange(1), default=None,
+              help="Give up ('unknown') after this many explored branches [default: 200000].")
+def evaluate(dataset_dir: Path, solutions: Path, out: Path, split: str, label: str | None, semantic: bool,
+             semantic_max_actions: int | None, semantic_max_nodes: int | None) -> None:
+    """Score SOLUTIONS (solutions.jsonl from `plans solve`) against DATASET_DIR's ground truth.
+
+    A program is execution-correct when it reproduces every unseen demonstration (replayed against
+    its ground-truth trace and, for Karel, run in the environment); program and sequence accuracy
+    count execution-correct programs whose canonical form / tokens equal the ground truth's, as PLANS
+    does. Every accuracy divides by the number of programs in SOLUTIONS, failures included.
+    See docs/evaluation.md.
+    """
+    from plans_py.cli.common import Progress
+    from plans_py.data.dataset import Dataset
+    from plans_py.evaluate.metrics import SemanticOptions, evaluate_solutions, result_rows, summarize
+    from plans_py.evaluate.report import format_summary
+    from plans_py.evaluate.solutions import read_solutions
+    from plans_py.files import write_json_atomic
+    from plans_py.provenance import provenance
+
+    options = SemanticOptions(enabled=semantic)
+    if semantic_max_actions is not None:
+        options = SemanticOptions(semantic, semantic_max_actions, options.max_nodes)
+    if semantic_max_nodes is not None:
+        options = SemanticOptions(semantic, options.max_actions, semantic_max_nodes)
+    parsed = read_solutions(solutions)
+    with Dataset(dataset_dir) as dataset:
+        num_split = len(dataset.split(split))
+        bar = Progress(len(parsed.solutions), "evaluate")
+        try:
+            results = evaluate_solutions(dataset, parsed, split, options, bar)
+        finally:
+            bar.close()
+        env = dataset.env
+    record = {
+        "provenance": provenance(
+            "plans evaluate",
+            dataset=str(dataset_dir),
+            env=env,
+            split=split,
+            solutions=str(solutions),
+            solutions_sha256=hashlib.sha256(solutions.read_bytes()).hexdigest(),
+            solutions_provenance=parsed.provenance,
+            label=label,
+            semantic={"enabled": options.enabled, "max_actions": options.max_actions,
+                      "max_nodes": options.max_nodes},
+        ),
+        "summary": summarize(results, parsed, num_split),
+        "programs": result_rows(results),
+    }
+    write_json_atomic(out, record)
+    click.echo(format_summary(record))
+    click.echo(f"wrote {out}")

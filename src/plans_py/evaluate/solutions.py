@@ -1,0 +1,112 @@
+"""Reading `solutions.jsonl`, the output of `plans solve`: one JSON object per program.
+
+Keys (docs/evaluation.md): "id", "status" (one of STATUSES), "program" (demo2program string or null),
+"sketch", "ladder_step", "filter_step", "filter_value", "kept_demos", "num_demos", "longest_call_s",
+"total_solver_s", "backend", "profile", "filter", "message". Only "id" and "status" are required (and
+"program" when the status is "solved"); the timings default to 0 when absent or null. A line holding an
+object with a "provenance" key and no "id" is the file's provenance header, kept for reports.
+
+A file that cannot be read as intended fails with `SolutionsError` naming the file and line: malformed
+JSON, a value of the wrong type, an unknown status, a duplicated id. A program string that does not
+parse is not a file error: it is the solver's output, counted by the evaluation as an "unparsable"
+outcome (execution-failed, as in PLANS, plans-original.md 2.6).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+STATUSES = ("solved", "unsat", "timeout", "error", "no_demos", "input_problem")
+SETUP_KEYS = ("backend", "profile", "filter")
+
+
+class SolutionsError(ValueError):
+    """A solutions file that is not valid JSONL of solution records."""
+
+
+@dataclass(frozen=True)
+class Solution:
+    id: str
+    status: str
+    program: str | None
+    longest_call_s: float
+    total_solver_s: float
+    setup: dict[str, Any]  # backend, profile, filter (None when absent)
+    message: str | None
+    line: int  # 1-based line number in the file
+
+
+@dataclass(frozen=True)
+class SolutionsFile:
+    path: Path
+    solutions: tuple[Solution, ...]
+    provenance: dict[str, Any] | None
+
+
+def _number(value: Any, where: str, key: str) -> float:
+    if value is None:
+        return 0.0
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SolutionsError(f"{where}: field {key!r} must be a number of seconds or null, got {value!r}")
+    return float(value)
+
+
+def _solution(data: Any, where: str, line: int) -> Solution:
+    if not isinstance(data, dict):
+        raise SolutionsError(f"{where}: expected a JSON object, got {type(data).__name__}")
+    for key in ("id", "status"):
+        if key not in data:
+            raise SolutionsError(f"{where}: field {key!r} is missing")
+    if not isinstance(data["id"], str) or not data["id"]:
+        raise SolutionsError(f"{where}: field 'id' must be a non-empty string, got {data['id']!r}")
+    status = data["status"]
+    if status not in STATUSES:
+        raise SolutionsError(f"{where}: field 'status' is {status!r}; expected one of {', '.join(STATUSES)}")
+    program = data.get("program")
+    if program is not None and not isinstance(program, str):
+        raise SolutionsError(f"{where}: field 'program' must be a program string or null, got {program!r}")
+    if status == "solved" and "program" not in data:
+        raise SolutionsError(f"{where}: status is 'solved' but field 'program' is missing")
+    message = data.get("message")
+    return Solution(
+        id=data["id"],
+        status=status,
+        program=program,
+        longest_call_s=_number(data.get("longest_call_s"), where, "longest_call_s"),
+        total_solver_s=_number(data.get("total_solver_s"), where, "total_solver_s"),
+        setup={key: data.get(key) for key in SETUP_KEYS},
+        message=None if message is None else str(message),
+        line=line,
+    )
+
+
+def read_solutions(path: str | Path) -> SolutionsFile:
+    path = Path(path)
+    if not path.is_file():
+        raise SolutionsError(f"{path}: no such solutions file")
+    solutions: list[Solution] = []
+    provenance = None
+    first_line: dict[str, int] = {}
+    with path.open() as lines:
+        for number, text in enumerate(lines, start=1):
+            if not text.strip():
+                continue
+            where = f"{path}:{number}"
+            try:
+                data = json.loads(text)
+            except json.JSONDecodeError as error:
+                raise SolutionsError(f"{where}: not valid JSON ({error.msg} at column {error.colno})") from None
+            if isinstance(data, dict) and "provenance" in data and "id" not in data:
+                provenance = data["provenance"]
+                continue
+            solution = _solution(data, where, number)
+            if solution.id in first_line:
+                raise SolutionsError(f"{where}: id {solution.id!r} already appeared on line {first_line[solution.id]}")
+            first_line[solution.id] = number
+            solutions.append(solution)
+    if not solutions:
+        raise SolutionsError(f"{path}: holds no solution records")
+    return SolutionsFile(path, tuple(solutions), provenance)
