@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections import Counter
 
 from plans_py.data.dataset import Dataset
-from plans_py.dsl.canonical import canonical_classes
+from plans_py.dsl.canonical import canonical_classes, canonical_form
 from plans_py.dsl.syntax import parse, to_string
 
 
@@ -29,10 +30,20 @@ def main() -> None:
     start = time.perf_counter()
     classes = canonical_classes(programs, vocab)
     elapsed = time.perf_counter() - start
+    start = time.perf_counter()
+    flat_classes = len({canonical_form(p, vocab) for p in programs})
+    flat_elapsed = time.perf_counter() - start
     strings = {to_string(p) for p in programs}
     shared = [c for c in classes if len({to_string(programs[i]) for i in c}) >= 2]
     print(f"programs: {len(programs)}  distinct strings: {len(strings)}  canonical classes: {len(classes)}  "
-          f"classes with >= 2 distinct strings: {len(shared)}  ({elapsed:.2f} s)")
+          f"classes with >= 2 distinct strings: {len(shared)}")
+    print(f"compressed forms: {elapsed:.2f} s;  flat lists (the original's method): {flat_classes} classes, "
+          f"{flat_elapsed:.2f} s")
+    if vocab.name == "karel":
+        from plans_py.dsl.equivalence import karel_equivalent
+
+        verdicts = Counter(karel_equivalent(programs[c[0]], programs[i]).verdict.value for c in shared for i in c[1:])
+        print(f"semantic verdicts within the shared classes (first member vs each other): {dict(verdicts)}")
     for members in shared[:5]:
         print("  " + "  ==  ".join(sorted({to_string(programs[i])[11:-3] for i in members})))
 
