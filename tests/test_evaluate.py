@@ -186,6 +186,21 @@ def test_replay_and_environment_judge_each_demo():
     assert evaluate_solution(solution(truth), record, KAREL).unseen_correct == 3
 
 
+def test_vizdoom_uses_replay_and_its_canonical_form():
+    from plans_py.dsl.vocab import VIZDOOM
+
+    truth = parse("DEF run m( WHILE c( ISTHERE Demon c) w( ATTACK w) m)", VIZDOOM)
+    attack = VIZDOOM.action_index["ATTACK"]
+    perceptions = np.zeros((1, 3, 6), dtype=bool)
+    perceptions[0, :2, 0] = True  # a Demon in view for two steps
+    demos = DemoSet(np.zeros((1, 3, 2, 2, 3)), np.array([3]), np.array([[attack, attack]]), perceptions)
+    record = ProgramRecord("p", np.array(to_ids(truth, VIZDOOM)), demos, demos, {})
+    result = evaluate_solution(solution("DEF run m( REPEAT R=2 r( ATTACK r) m)"), record, VIZDOOM)
+    assert result.execution and result.execution_env is None and result.semantic is None
+    assert not result.program and not result.sequence
+    assert evaluate_solution(solution(to_string(truth)), record, VIZDOOM).program
+
+
 # -- bad input ------------------------------------------------------------------------------------------
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from pathlib import Path
 
@@ -34,7 +35,7 @@ def evaluate(dataset_dir: Path, solutions: Path, out: Path, split: str, label: s
     """
     from plans_py.cli.common import Progress
     from plans_py.data.dataset import Dataset
-    from plans_py.evaluate.metrics import SemanticOptions, evaluate_solutions, result_rows, summarize
+    from plans_py.evaluate.metrics import SemanticOptions, check_ids, evaluate_solutions, result_rows, summarize
     from plans_py.evaluate.report import format_summary
     from plans_py.evaluate.solutions import read_solutions
     from plans_py.files import write_json_atomic
@@ -42,12 +43,13 @@ def evaluate(dataset_dir: Path, solutions: Path, out: Path, split: str, label: s
 
     options = SemanticOptions(enabled=semantic)
     if semantic_max_actions is not None:
-        options = SemanticOptions(semantic, semantic_max_actions, options.max_nodes)
+        options = dataclasses.replace(options, max_actions=semantic_max_actions)
     if semantic_max_nodes is not None:
-        options = SemanticOptions(semantic, options.max_actions, semantic_max_nodes)
+        options = dataclasses.replace(options, max_nodes=semantic_max_nodes)
     parsed = read_solutions(solutions)
     with Dataset(dataset_dir) as dataset:
         num_split = len(dataset.split(split))
+        check_ids(dataset, parsed, split)  # before the progress bar, so an error is one clean line
         bar = Progress(len(parsed.solutions), "evaluate")
         try:
             results = evaluate_solutions(dataset, parsed, split, options, bar)

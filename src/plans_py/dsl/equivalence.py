@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 from plans_py.data.defaults import KarelDatasetConfig
 from plans_py.dsl.ast import Program
-from plans_py.dsl.semantics import Budget, CompiledProgram, Crash, Execution, Status, TooLong, compile_program
+from plans_py.dsl.semantics import Budget, CompiledProgram, Crash, Status, TooLong, compile_program, execute
 from plans_py.dsl.vocab import KAREL
 from plans_py.envs.karel import (
     FRONT,
@@ -55,6 +55,7 @@ MAX_ACTIONS = _DEFAULTS.max_demo_length - 1  # 19: the longest demonstration
 DEFAULT_MAX_NODES = 200_000
 
 Cell = tuple[int, int]
+Outcome = tuple[str, tuple[int, ...]]  # bounded outcome: (status or "too_long", actions)
 
 
 class Verdict(enum.StrEnum):
@@ -70,7 +71,7 @@ class Equivalence:
     verdict: Verdict
     nodes: int
     witness: KarelState | None = None
-    outcomes: tuple[tuple[str, tuple[int, ...]], tuple[str, tuple[int, ...]]] | None = None
+    outcomes: tuple[Outcome, Outcome] | None = None  # (a, b) on the witness
 
     @property
     def equivalent(self) -> bool:
@@ -197,7 +198,7 @@ def _answers(unknown: _Unknown, knowledge: _Knowledge, interior: tuple[int, int]
         yield knowledge.with_wall(unknown.cell, False)
 
 
-def _outcome(run: _Run) -> tuple[str, tuple[int, ...]]:
+def _outcome(run: _Run) -> Outcome:
     assert run.status is not None
     status = "too_long" if run.status is Status.TOO_LONG else str(run.status)
     return status, run.actions
@@ -266,12 +267,9 @@ def karel_equivalent(
     return Equivalence(Verdict.EQUIVALENT, nodes)
 
 
-def bounded_outcome(program: Program, state: KarelState, max_actions: int = MAX_ACTIONS) -> tuple[str, tuple[int, ...]]:
+def bounded_outcome(program: Program, state: KarelState, max_actions: int = MAX_ACTIONS) -> Outcome:
     """The bounded outcome of running `program` in the real Karel world from `state`."""
-    from plans_py.dsl.semantics import execute
-
-    execution: Execution = execute(program, KarelWorld.from_state(state), KAREL, Budget.EVALUATION,
-                                   max_actions=max_actions)
+    execution = execute(program, KarelWorld.from_state(state), KAREL, Budget.EVALUATION, max_actions=max_actions)
     actions = execution.actions[:max_actions]
     attempted_more = execution.status is Status.TOO_LONG or (
         execution.status is Status.CRASH and len(execution.actions) == max_actions

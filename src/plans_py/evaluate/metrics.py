@@ -121,6 +121,17 @@ def evaluate_solution(
     )
 
 
+def check_ids(dataset: Dataset, solutions: SolutionsFile, split: str) -> None:
+    """Fail, naming the line, on the first solution whose id is not in `split`."""
+    split_ids = set(dataset.split(split))
+    for solution in solutions.solutions:
+        if solution.id not in split_ids:
+            raise DatasetError(
+                f"{solutions.path}:{solution.line}: id {solution.id!r} is not in the {split!r} split of "
+                f"{dataset.directory}"
+            )
+
+
 def evaluate_solutions(
     dataset: Dataset,
     solutions: SolutionsFile,
@@ -129,13 +140,7 @@ def evaluate_solutions(
     progress: Callable[[int], None] | None = None,
 ) -> list[ProgramResult]:
     """Evaluate every solution against `split`; an id that is not in the split is an error."""
-    split_ids = set(dataset.split(split))
-    for solution in solutions.solutions:
-        if solution.id not in split_ids:
-            raise DatasetError(
-                f"{solutions.path}:{solution.line}: id {solution.id!r} is not in the {split!r} split of "
-                f"{dataset.directory}"
-            )
+    check_ids(dataset, solutions, split)
     results = []
     for done, solution in enumerate(solutions.solutions, start=1):
         results.append(evaluate_solution(solution, dataset.record(solution.id), dataset.vocab, semantic))
