@@ -173,6 +173,7 @@ def test_canonical_false_positive_is_caught_by_semantics():
     result = evaluate_solution(solution(predicted), record, KAREL)
     assert result.execution and result.program and not result.sequence
     assert result.semantic == "different"
+    assert result.semantic_witness.count("\n") == 7 and "#" in result.semantic_witness
 
 
 def test_replay_and_environment_judge_each_demo():

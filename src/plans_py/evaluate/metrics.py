@@ -57,6 +57,7 @@ class ProgramResult:
     longest_call_s: float
     total_solver_s: float
     message: str | None = None
+    semantic_witness: str | None = None  # for "different": an initial state telling them apart (text)
 
 
 def _replay_correct(program: Program, vocab: Vocabulary, record: ProgramRecord) -> list[bool]:
@@ -102,11 +103,15 @@ def evaluate_solution(
     execution = all(replayed)
     canonical_equal = program_equal(predicted, truth, vocab)
     sequence = to_tokens(predicted) == to_tokens(truth)
-    verdict = None
+    verdict = witness = None
     if execution and semantic.enabled and vocab.name == "karel":
-        verdict = "equivalent" if sequence else karel_equivalent(
-            predicted, truth, max_actions=semantic.max_actions, max_nodes=semantic.max_nodes
-        ).verdict.value
+        verdict = "equivalent"
+        if not sequence:
+            from plans_py.envs.karel import render_text
+
+            check = karel_equivalent(predicted, truth, max_actions=semantic.max_actions, max_nodes=semantic.max_nodes)
+            verdict = check.verdict.value
+            witness = None if check.witness is None else render_text(check.witness)
     return ProgramResult(
         outcome="correct" if execution else "wrong_program",
         execution=execution,
@@ -117,6 +122,7 @@ def evaluate_solution(
         canonical_equal=canonical_equal,
         unseen_correct=sum(replayed),
         message=solution.message,
+        semantic_witness=witness,
         **base,
     )
 
