@@ -1,0 +1,240 @@
+"""The Rosette 4 backend: persistent `racket rosette/worker.rkt` processes answering S-expression queries.
+
+Python builds each query as an S-expression (sexpdata), writes it as one line to a worker's stdin and
+reads one answer line back: (sat FILL ...), (unsat) or (error "message"). The worker is started once
+and reused, so Racket's and Rosette's start-up is paid once per worker, not per query. Every query has
+a timeout: a worker that does not answer in time is killed (with its z3 child) and replaced.
+
+The z3 binary: `z3_path` if given, else $PLANS_Z3, else the `z3` installed by the z3-solver package
+beside the Python interpreter, else `z3` on PATH, else Rosette's own.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import sexpdata
+
+from plans_py.synth.backend import Outcome, Query
+from plans_py.synth.sketches import Actions, BlockFill, FilledSketch, IfFill, IfSlot, WhileFill
+
+WORKER = Path(__file__).resolve().parents[3] / "rosette" / "worker.rkt"
+STARTUP_TIMEOUT_S = 120.0
+INSTALL_HINT = "install Racket (`apt-get install racket`) and Rosette 4 (`raco pkg install rosette`)"
+
+
+class RosetteUnavailable(RuntimeError):
+    """Racket or Rosette is missing or the worker cannot start; the message says how to fix it."""
+
+
+def find_z3(z3_path: str | None = None) -> str | None:
+    """The z3 binary to give Rosette, or None for Rosette's own."""
+    for candidate in (z3_path, os.environ.get("PLANS_Z3")):
+        if candidate:
+            if not Path(candidate).is_file():
+                raise RosetteUnavailable(f"z3 binary {candidate!r} does not exist")
+            return str(candidate)
+    beside = Path(sys.executable).parent / "z3"
+    if beside.is_file():
+        return str(beside)
+    return shutil.which("z3")
+
+
+def find_racket() -> str:
+    racket = shutil.which("racket")
+    if racket is None:
+        raise RosetteUnavailable(f"`racket` is not on PATH: {INSTALL_HINT}")
+    return racket
+
+
+def rosette_available() -> tuple[bool, str]:
+    """(usable?, reason) - for tests and for choosing the default backend."""
+    try:
+        racket = find_racket()
+    except RosetteUnavailable as error:
+        return False, str(error)
+    try:
+        probe = subprocess.run([racket, "-l", "rosette", "-e", "(void)"], capture_output=True, text=True, timeout=120)
+    except (OSError, subprocess.SubprocessError) as error:
+        return False, f"racket failed to start ({error}): {INSTALL_HINT}"
+    if probe.returncode != 0:
+        return False, f"Rosette is not installed for {racket}: {INSTALL_HINT}"
+    return True, "racket and rosette found"
+
+
+def encode_query(query: Query) -> str:
+    """The query as one S-expression line (perceptions flattened row-major, as 0/1)."""
+    s = sexpdata.Symbol
+    slots = []
+    for slot in query.sketch.slots:
+        if isinstance(slot, Actions):
+            slots.append([s("block"), slot.max_len])
+        elif isinstance(slot, IfSlot):
+            slots.append([s("if"), slot.branch_max])
+        else:
+            slots.append([s("while"), slot.body_max])
+    demos = [[list(d.actions), [int(b) for row in d.perceptions for b in row]] for d in query.demos]
+    loop = s("real") if query.max_iterations is None else query.max_iterations
+    expr = [s("query"), [s("actions"), query.num_actions], [s("percepts"), query.num_perceptions],
+            [s("loop"), loop], [s("sketch"), *slots], [s("demos"), *demos]]
+    return sexpdata.dumps(expr).replace("\n", " ")
+
+
+def _ints(value) -> tuple[int, ...]:
+    return tuple(int(x) for x in value)
+
+
+def decode_answer(text: str, query: Query) -> tuple[str, FilledSketch | None, str | None]:
+    """(status, filled sketch, message) of one answer line."""
+    try:
+        expr = sexpdata.loads(text)
+    except Exception as error:  # sexpdata raises several exception types on malformed input
+        return "error", None, f"unreadable answer from the Rosette worker: {text[:200]!r} ({error})"
+    head = str(expr[0]) if isinstance(expr, list) and expr else ""
+    if head == "unsat":
+        return "unsat", None, None
+    if head == "error":
+        return "error", None, f"racket: {expr[1] if len(expr) > 1 else '?'}"
+    if head != "sat":
+        return "error", None, f"unexpected answer from the Rosette worker: {text[:200]!r}"
+    fills = []
+    for item in expr[1:]:
+        kind = str(item[0])
+        if kind == "block":
+            fills.append(BlockFill(_ints(item[1])))
+        elif kind == "if":
+            fills.append(IfFill(int(item[1]), _ints(item[2]), _ints(item[3])))
+        elif kind == "while":
+            fills.append(WhileFill(int(item[1]), bool(int(item[2])), _ints(item[3])))
+        else:
+            return "error", None, f"unknown fill {kind!r} in the Rosette answer"
+    try:
+        return "sat", FilledSketch(query.sketch, tuple(fills)), None
+    except ValueError as error:
+        return "error", None, f"Rosette model does not fit the sketch: {error}"
+
+
+class _Worker:
+    """One racket process; lines in, lines out."""
+
+    def __init__(self, racket: str, z3: str | None) -> None:
+        self.stderr = tempfile.TemporaryFile()
+        args = [racket, str(WORKER)] + ([z3] if z3 else [])
+        try:
+            self.process = subprocess.Popen(
+                args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.stderr, start_new_session=True,
+            )
+        except OSError as error:
+            raise RosetteUnavailable(f"cannot start {racket}: {error}; {INSTALL_HINT}") from None
+        self.buffer = b""
+        ready = self.readline(time.monotonic() + STARTUP_TIMEOUT_S)
+        if ready is None or not ready.startswith("(ready"):
+            message = self.stderr_tail()
+            self.kill()
+            if "collection not found" in message or "rosette" in message and "not found" in message:
+                raise RosetteUnavailable(f"Rosette is not installed: {INSTALL_HINT} ({message})")
+            raise RosetteUnavailable(f"the Rosette worker {WORKER} did not start: {message or ready!r}")
+        self.version = ready
+
+    def readline(self, deadline: float) -> str | None:
+        """The next output line, or None at the deadline or when the process ended."""
+        fd = self.process.stdout.fileno()
+        while b"\n" not in self.buffer:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            ready, _, _ = select.select([fd], [], [], left)
+            if not ready:
+                return None
+            chunk = os.read(fd, 1 << 16)
+            if not chunk:
+                return None
+            self.buffer += chunk
+        line, self.buffer = self.buffer.split(b"\n", 1)
+        return line.decode()
+
+    def ask(self, line: str, timeout_s: float) -> str | None:
+        self.process.stdin.write(line.encode() + b"\n")
+        self.process.stdin.flush()
+        return self.readline(time.monotonic() + timeout_s)
+
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def stderr_tail(self) -> str:
+        self.stderr.seek(0)
+        lines = self.stderr.read().decode(errors="replace").strip().splitlines()
+        return lines[0][:300] if lines else ""
+
+    def kill(self) -> None:
+        """Kill racket and its z3 child (they share a process group)."""
+        if self.process.poll() is None:
+            try:
+                os.killpg(self.process.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        self.process.wait()
+        for stream in (self.process.stdin, self.process.stdout):
+            try:
+                stream.close()
+            except OSError:
+                pass
+        self.stderr.close()
+
+
+class RosetteBackend:
+    """Rosette 4 through one persistent worker process (one per Python solver process)."""
+
+    name = "rosette"
+
+    def __init__(self, z3_path: str | None = None) -> None:
+        self.racket = find_racket()
+        self.z3 = find_z3(z3_path)
+        self.worker: _Worker | None = None
+        self.restarts = 0
+
+    def _worker(self) -> _Worker:
+        if self.worker is None or not self.worker.alive():
+            if self.worker is not None:
+                self.worker.kill()
+                self.restarts += 1
+            self.worker = _Worker(self.racket, self.z3)
+        return self.worker
+
+    def solve(self, query: Query, timeout_s: float) -> Outcome:
+        worker = self._worker()  # start-up is not part of the query's time
+        start = time.perf_counter()
+        try:
+            line = worker.ask(encode_query(query), timeout_s)
+        except (BrokenPipeError, OSError) as error:
+            line, message = None, f"the Rosette worker died: {error}"
+        else:
+            message = None
+        seconds = time.perf_counter() - start
+        if line is None:
+            crashed = not worker.alive()
+            detail = worker.stderr_tail() if crashed else ""
+            worker.kill()
+            self.worker = None
+            if crashed or message:
+                return Outcome("error", None, seconds, message or f"the Rosette worker died: {detail}")
+            return Outcome("timeout", None, seconds, f"no answer within {timeout_s:g} s (worker replaced)")
+        status, filled, text = decode_answer(line, query)
+        return Outcome(status, filled, seconds, text)
+
+    def describe(self) -> dict:
+        return {"backend": "rosette", "racket": self.racket, "z3": self.z3 or "rosette's own",
+                "worker": str(WORKER)}
+
+    def close(self) -> None:
+        if self.worker is not None:
+            self.worker.kill()
+            self.worker = None
