@@ -8,7 +8,9 @@ import click
 from plans_py import __version__
 from plans_py.cli.common import run_cli
 from plans_py.cli.generate import generate
+from plans_py.cli.infer import infer
 from plans_py.cli.show import show
+from plans_py.cli.solve import solve
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -21,11 +23,15 @@ def cli() -> None:
     \b
       plans generate   benchmark datasets (demo2program layout)
       plans show       print a program and render its demonstrations
+      plans infer      specifications (specs.h5) from a network or the ground truth
+      plans solve      synthesize programs from specs (filtering x sketch ladder)
     """
 
 
 cli.add_command(generate)
 cli.add_command(show)
+cli.add_command(infer)
+cli.add_command(solve)
 
 
 def main() -> None:

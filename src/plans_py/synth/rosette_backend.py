@@ -11,6 +11,7 @@ beside the Python interpreter, else `z3` on PATH, else Rosette's own.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import select
 import shutil
@@ -126,7 +127,8 @@ class _Worker:
     """One racket process; lines in, lines out."""
 
     def __init__(self, racket: str, z3: str | None) -> None:
-        self.stderr = tempfile.TemporaryFile()
+        # Racket's messages, kept for error reports; closed in kill().
+        self.stderr = tempfile.TemporaryFile()  # noqa: SIM115
         args = [racket, str(WORKER)] + ([z3] if z3 else [])
         try:
             self.process = subprocess.Popen(
@@ -177,16 +179,12 @@ class _Worker:
     def kill(self) -> None:
         """Kill racket and its z3 child (they share a process group)."""
         if self.process.poll() is None:
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.killpg(self.process.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
         self.process.wait()
         for stream in (self.process.stdin, self.process.stdout):
-            try:
+            with contextlib.suppress(OSError):
                 stream.close()
-            except OSError:
-                pass
         self.stderr.close()
 
 

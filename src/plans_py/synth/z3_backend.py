@@ -1,19 +1,23 @@
 """The sketch semantics encoded directly with z3py, in process (no Racket needed).
 
-Holes are z3 constants shared by every demonstration. For each demonstration the position between
-two slots (how many actions were emitted so far) is an integer variable; since the trace is concrete,
-each slot is encoded by a case split on its entry position v = 0..n:
+The same interpreter as rosette/worker.rkt, written against z3 terms: holes are z3 constants shared by
+every demonstration; a run over one concrete trace is followed as a *set of positions*, reach[v]
+being a Boolean term "the run is at position v" (v actions emitted so far). Positions are concrete,
+so every perception and action is read from the trace directly; guards that are certainly false are
+dropped while building (Python `False`), which keeps the formula small.
 
-* an action block of length L matches actions[v : v + L];
-* an if-else reads the concrete perception vector at v and continues with one branch;
-* a while loop gets one Boolean `visit_v` per trace position ("the condition is checked at v"):
-  visit_v holds iff the loop is entered at v or an iteration started at v - L_body with the condition
-  true. Where a visited position has the condition true the body must match there (and fit in the
-  trace); where it is false the loop exits. Every iteration emits at least one action, so a demo of
-  n actions allows at most n + 1 condition checks: the unrolling bound comes from the data, and a
-  loop that would still run at the end of the trace makes the filling infeasible (no silent cap).
-* with `max_iterations` (profile plans2020) visits are also indexed by the iteration count and the
-  loop exits silently after that many iterations, as the original's bounded loop did.
+* An action block of length L (a hole in 0..N) moves v to v + L when its first L action holes equal
+  the demo's next L actions.
+* An if-else reads the concrete perception vector at v and continues with one branch.
+* A while loop (real semantics) checks its condition at every visited position: false exits there,
+  true runs the body (1..B actions, which must match and fit) and visits a later position. Positions
+  only grow, so one pass in increasing v computes all visits: a demo of n actions allows at most
+  n + 1 condition checks, a bound that comes from the data. A visit at the end of the trace with the
+  condition true reaches nothing, so that filling is infeasible, never silently cut.
+* With `max_iterations` (profile plans2020) visits are also indexed by the iteration count and the loop
+  exits silently after that many iterations, as the original's bounded loop did.
+
+The query asserts reach[n] after the last slot: the run ends exactly where the demonstration ends.
 """
 
 from __future__ import annotations
@@ -26,8 +30,8 @@ from plans_py.synth.backend import Demo, Outcome, Query
 from plans_py.synth.sketches import (
     Actions,
     BlockFill,
-    FilledSketch,
     Fill,
+    FilledSketch,
     IfFill,
     IfSlot,
     WhileFill,
@@ -35,25 +39,71 @@ from plans_py.synth.sketches import (
 )
 
 
+def _and(*parts):
+    """Conjunction that folds Python constants: False absorbs, True disappears."""
+    terms = []
+    for part in parts:
+        if part is False:
+            return False
+        if part is not True:
+            terms.append(part)
+    if not terms:
+        return True
+    return terms[0] if len(terms) == 1 else z3.And(*terms)
+
+
+def _or(a, b):
+    if a is True or b is True:
+        return True
+    if a is False:
+        return b
+    if b is False:
+        return a
+    return z3.Or(a, b)
+
+
+def _not(a):
+    return (not a) if isinstance(a, bool) else z3.Not(a)
+
+
 class _Block:
     """Holes of one action block: a length and max_len action indices."""
 
     def __init__(self, name: str, min_len: int, max_len: int, num_actions: int, constraints: list) -> None:
         self.max_len = max_len
+        self.min_len = min_len
         self.length = z3.Int(f"{name}_len")
         self.acts = [z3.Int(f"{name}_a{j}") for j in range(max_len)]
+        self.is_len = [self.length == j for j in range(max_len + 1)]
         constraints.append(z3.And(self.length >= min_len, self.length <= max_len))
         for act in self.acts:
             constraints.append(z3.And(act >= 0, act < num_actions))
+        self._eq: dict[tuple[int, int], z3.BoolRef] = {}
 
-    def matches(self, demo: Demo, v: int) -> z3.BoolRef:
-        """The block, started at position v, emits the demo's next actions and fits in the trace."""
+    def act_is(self, j: int, action: int) -> z3.BoolRef:
+        key = (j, action)
+        if key not in self._eq:
+            self._eq[key] = self.acts[j] == action
+        return self._eq[key]
+
+    def runs(self, demo: Demo, v: int):
+        """(j, guard) for every length j this block can have when it starts at v."""
         n = len(demo.actions)
-        room = n - v
-        parts = [self.length <= room] if room < self.max_len else []
-        for j in range(min(self.max_len, room)):
-            parts.append(z3.Implies(self.length > j, self.acts[j] == demo.actions[v + j]))
-        return z3.And(parts) if parts else z3.BoolVal(True)
+        match = True
+        for j in range(0, min(self.max_len, n - v) + 1):
+            if j >= self.min_len:
+                yield j, _and(self.is_len[j], match)
+            if j < min(self.max_len, n - v):
+                match = _and(match, self.act_is(j, demo.actions[v + j]))
+
+    def step(self, reach: list, demo: Demo) -> list:
+        out: list = [False] * len(reach)
+        for v, r in enumerate(reach):
+            if r is False:
+                continue
+            for j, guard in self.runs(demo, v):
+                out[v + j] = _or(out[v + j], _and(r, guard))
+        return out
 
     def value(self, model: z3.ModelRef) -> tuple[int, ...]:
         length = model.eval(self.length, model_completion=True).as_long()
@@ -66,12 +116,12 @@ class _Percept:
     def __init__(self, name: str, num_perceptions: int, constraints: list) -> None:
         self.index = z3.Int(f"{name}_p")
         constraints.append(z3.And(self.index >= 0, self.index < num_perceptions))
-        self._cache: dict[tuple[bool, ...], z3.BoolRef] = {}
+        self._cache: dict[tuple[bool, ...], object] = {}
 
-    def holds(self, row: tuple[bool, ...]) -> z3.BoolRef:
+    def holds(self, row: tuple[bool, ...]):
         if row not in self._cache:
             true_at = [self.index == k for k, value in enumerate(row) if value]
-            self._cache[row] = z3.Or(true_at) if true_at else z3.BoolVal(False)
+            self._cache[row] = z3.Or(true_at) if len(true_at) > 1 else (true_at[0] if true_at else False)
         return self._cache[row]
 
 
@@ -94,94 +144,61 @@ class _Encoder:
                 negated = z3.Bool(f"{name}_neg")
                 body = _Block(f"{name}_body", 1, slot.body_max, a, self.constraints)
                 self.holes.append((_Percept(name, p, self.constraints), negated, body))
-        for d, demo in enumerate(query.demos):
-            self.encode_demo(d, demo)
+        for demo in query.demos:
+            self.encode_demo(demo)
 
-    def encode_demo(self, d: int, demo: Demo) -> None:
+    def encode_demo(self, demo: Demo) -> None:
         n = len(demo.actions)
-        slots = self.query.sketch.slots
-        positions = [z3.IntVal(0)]
-        for s in range(1, len(slots)):
-            pos = z3.Int(f"d{d}_pos{s}")
-            self.constraints.append(z3.And(pos >= 0, pos <= n))
-            positions.append(pos)
-        positions.append(z3.IntVal(n))
-        for s, slot in enumerate(slots):
-            start, end = positions[s], positions[s + 1]
-            hole = self.holes[s]
-            tag = f"d{d}_s{s}"
+        reach: list = [True] + [False] * n
+        for slot, hole in zip(self.query.sketch.slots, self.holes, strict=True):
             if isinstance(slot, Actions):
-                self.block(hole, demo, start, end)
+                reach = hole.step(reach, demo)
             elif isinstance(slot, IfSlot):
-                self.if_else(hole, demo, start, end)
-            elif self.query.max_iterations is None:
-                self.loop(hole, demo, start, end, tag)
+                reach = self.if_else(hole, reach, demo)
             else:
-                self.bounded_loop(hole, demo, start, end, tag, self.query.max_iterations)
+                reach = self.loop(hole, reach, demo, self.query.max_iterations)
+        if reach[n] is False:
+            self.constraints.append(z3.BoolVal(False))
+        elif reach[n] is not True:
+            self.constraints.append(reach[n])
 
-    def _entries(self, start, n: int) -> list[int]:
-        """Possible entry positions: a concrete start needs no case split."""
-        if z3.is_int_value(start):
-            return [start.as_long()]
-        return list(range(n + 1))
-
-    @staticmethod
-    def _at(start, v: int) -> z3.BoolRef:
-        return z3.BoolVal(True) if z3.is_int_value(start) else start == v
-
-    def block(self, block: _Block, demo: Demo, start, end) -> None:
-        self.constraints.append(end == start + block.length)
-        for v in self._entries(start, len(demo.actions)):
-            self.constraints.append(z3.Implies(self._at(start, v), block.matches(demo, v)))
-
-    def if_else(self, hole, demo: Demo, start, end) -> None:
+    def if_else(self, hole, reach: list, demo: Demo) -> list:
         percept, then, orelse = hole
-        for v in self._entries(start, len(demo.actions)):
-            holds = percept.holds(demo.perceptions[v])
-            self.constraints.append(z3.Implies(self._at(start, v), z3.If(
-                holds,
-                z3.And(end == v + then.length, then.matches(demo, v)),
-                z3.And(end == v + orelse.length, orelse.matches(demo, v)),
-            )))
+        holds = [percept.holds(row) for row in demo.perceptions]
+        a = then.step([_and(r, h) for r, h in zip(reach, holds, strict=True)], demo)
+        b = orelse.step([_and(r, _not(h)) for r, h in zip(reach, holds, strict=True)], demo)
+        return [_or(x, y) for x, y in zip(a, b, strict=True)]
 
-    def _condition(self, percept: _Percept, negated, demo: Demo, v: int) -> z3.BoolRef:
-        return z3.Xor(percept.holds(demo.perceptions[v]), negated)
-
-    def loop(self, hole, demo: Demo, start, end, tag: str) -> None:
-        """Real semantics: the condition is re-checked before every iteration until it is false."""
+    def loop(self, hole, reach: list, demo: Demo, bound: int | None) -> list:
         percept, negated, body = hole
-        n = len(demo.actions)
-        visit = [z3.Bool(f"{tag}_visit{v}") for v in range(n + 1)]
-        cond = [self._condition(percept, negated, demo, v) for v in range(n + 1)]
-        for v in range(n + 1):
-            came_from = [z3.And(body.length == step, visit[v - step], cond[v - step])
-                         for step in range(1, min(body.max_len, v) + 1)]
-            self.constraints.append(visit[v] == z3.Or(self._at(start, v), *came_from))
-            self.constraints.append(z3.Implies(z3.And(visit[v], cond[v]), body.matches(demo, v)))
-            if v == n:
-                # The condition still holds at the end of the trace: the loop would emit more actions.
-                self.constraints.append(z3.Implies(visit[v], z3.Not(cond[v])))
-            self.constraints.append(z3.Implies(z3.And(visit[v], z3.Not(cond[v])), end == v))
+        conds = []
+        for row in demo.perceptions:
+            h = percept.holds(row)
+            conds.append(_not(negated) if h is False else z3.Xor(h, negated))
+        out: list = [False] * len(reach)
 
-    def bounded_loop(self, hole, demo: Demo, start, end, tag: str, max_iterations: int) -> None:
-        """plans2020: at most max_iterations runs of the body, then a silent exit."""
-        percept, negated, body = hole
-        n = len(demo.actions)
-        cond = [self._condition(percept, negated, demo, v) for v in range(n + 1)]
-        visit = [[z3.Bool(f"{tag}_visit{t}_{v}") for v in range(n + 1)] for t in range(max_iterations + 1)]
-        for v in range(n + 1):
-            self.constraints.append(visit[0][v] == self._at(start, v))
-        for t in range(max_iterations + 1):
-            for v in range(n + 1):
-                if t > 0:
-                    came_from = [z3.And(body.length == step, visit[t - 1][v - step], cond[v - step])
-                                 for step in range(1, min(body.max_len, v) + 1)]
-                    self.constraints.append(visit[t][v] == z3.Or(came_from))
-                if t < max_iterations:
-                    self.constraints.append(z3.Implies(z3.And(visit[t][v], cond[v]), body.matches(demo, v)))
-                    self.constraints.append(z3.Implies(z3.And(visit[t][v], z3.Not(cond[v])), end == v))
-                else:
-                    self.constraints.append(z3.Implies(visit[t][v], end == v))
+        def iterate(visit: list, v: int, target: list) -> None:
+            go = _and(visit[v], conds[v])
+            if go is False:
+                return
+            for j, guard in body.runs(demo, v):
+                target[v + j] = _or(target[v + j], _and(go, guard))
+
+        if bound is None:
+            visit = list(reach)
+            for v in range(len(reach)):
+                out[v] = _or(out[v], _and(visit[v], _not(conds[v])))
+                iterate(visit, v, visit)
+            return out
+        visit = list(reach)
+        for _ in range(bound):
+            following: list = [False] * len(reach)
+            for v in range(len(reach)):
+                out[v] = _or(out[v], _and(visit[v], _not(conds[v])))
+                iterate(visit, v, following)
+            visit = following
+        # The silent exit after `bound` iterations, whatever the condition says.
+        return [_or(o, x) for o, x in zip(out, visit, strict=True)]
 
     def filled(self, model: z3.ModelRef) -> FilledSketch:
         fills: list[Fill] = []

@@ -1,0 +1,72 @@
+"""`plans infer`: specifications (specs.h5) from a trained network, or from ground truth (--oracle)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from plans_py.cli.common import Progress
+
+
+@click.command()
+@click.argument("dataset_dir", type=click.Path(file_okay=False, path_type=Path))
+@click.argument("run_dir", type=click.Path(file_okay=False, path_type=Path), required=False)
+@click.option("--oracle", is_flag=True, help="Use the ground truth (confidence 1) instead of a network.")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="specs.h5 to write.")
+@click.option("--split", type=click.Choice(("train", "test", "val")), default="test", show_default=True)
+@click.option("--k", type=click.IntRange(1), default=None, help="Seen demonstrations per program (default: all).")
+@click.option("--batch-size", type=click.IntRange(1), default=32, show_default=True, help="Network inference only.")
+@click.option("--device", default="cpu", show_default=True, help="Network inference only (cpu, cuda, ...).")
+@click.option("--noise", type=click.FloatRange(0, 1, max_open=True), default=0.0, show_default=True,
+              help="--oracle only: corrupt each token with this probability, with a low confidence.")
+@click.option("--seed", type=int, default=0, show_default=True, help="--oracle only: seed of the noise.")
+def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, split: str, k: int | None,
+          batch_size: int, device: str, noise: float, seed: int) -> None:
+    """Write OUT (specs.h5): per program and seen demonstration, the inferred actions and perceptions
+    with a confidence per token.
+
+    \b
+      plans infer DATASET_DIR RUN_DIR --out specs.h5      the trained network in RUN_DIR
+      plans infer DATASET_DIR --oracle --out specs.h5     ground truth (the solver's upper bound)
+      plans infer DATASET_DIR --oracle --noise 0.02 --seed 1 --out noisy.h5
+    """
+    if oracle == (run_dir is not None):
+        raise click.UsageError("give either RUN_DIR (a trained network) or --oracle, not both or neither")
+    if not oracle and noise:
+        raise click.UsageError("--noise is for --oracle specs only")
+    with _bar() as bar:
+        if oracle:
+            from plans_py.synth.oracle import oracle_specs
+
+            summary = oracle_specs(dataset_dir, out, split=split, k=k, noise=noise, seed=seed, progress=bar)
+        else:
+            from plans_py.neural.infer import infer_specs
+
+            summary = infer_specs(dataset_dir, run_dir, out, split=split, k=k, batch_size=batch_size,
+                                  device=device, progress=bar)
+    click.echo(", ".join(f"{key}: {value}" for key, value in summary.items()))
+
+
+class _bar:
+    """A progress bar whose total is learnt on the first callback (the split size is read inside)."""
+
+    def __enter__(self):
+        self.bar = None
+        return self
+
+    def __call__(self, done: int) -> None:
+        if self.bar is None:
+            import sys
+
+            from tqdm import tqdm
+
+            self.bar = tqdm(desc="infer", unit="prog", file=sys.stderr, dynamic_ncols=True)
+        self.bar.update(done - self.bar.n)
+
+    def __exit__(self, *exc) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+__all__ = ["Progress", "infer"]

@@ -1,0 +1,66 @@
+"""`plans solve`: synthesize one program per specs entry (filter x sketch ladder), resumable."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import click
+
+from plans_py.cli.common import Progress
+from plans_py.synth.filtering import ACTION_THRESHOLD, FILTER_MODES, PERCEPTION_THRESHOLD, FilterConfig
+from plans_py.synth.runner import BACKENDS
+from plans_py.synth.sketches import PROFILES
+
+
+@click.command()
+@click.argument("specs", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="solutions.jsonl: one JSON line per program, appended as programs finish.")
+@click.option("--filter", "filter_mode", type=click.Choice(FILTER_MODES), default="none", show_default=True,
+              help="none: every demo; static: actionconf >= 0.98 and perconf >= 0.9; dynamic: actionconf >= 0.98, "
+              "then the most perception-confident 100%, 95%, 90%, 80%, ... 10% of the demos.")
+@click.option("--backend", type=click.Choice(BACKENDS), default=None,
+              help="rosette (Racket + Rosette 4 workers) or z3 (in process). Default: rosette if installed, else z3.")
+@click.option("--profile", type=click.Choice(tuple(PROFILES)), default="paper", show_default=True,
+              help="paper: the paper's ladders with real loop semantics; plans2020: the original code's "
+              "bounds (bodies <= 3 actions, <= 4 loop iterations, silent exit).")
+@click.option("--workers", type=click.IntRange(1), default=1, show_default=True, help="Programs solved in parallel.")
+@click.option("--timeout", "timeout_s", type=click.FloatRange(min=0, min_open=True), default=60.0, show_default=True,
+              help="Seconds per solver query; a stuck Rosette worker is killed and replaced.")
+@click.option("--action-threshold", type=click.FloatRange(0, 1), default=ACTION_THRESHOLD, show_default=True)
+@click.option("--perception-threshold", type=click.FloatRange(0, 1), default=PERCEPTION_THRESHOLD, show_default=True,
+              help="Static filtering only.")
+@click.option("--z3", "z3_path", type=click.Path(dir_okay=False), default=None,
+              help="z3 binary for Rosette (default: $PLANS_Z3, the z3-solver package's z3, z3 on PATH, Rosette's).")
+def solve(specs: Path, out: Path, filter_mode: str, backend: str | None, profile: str, workers: int,
+          timeout_s: float, action_threshold: float, perception_threshold: float, z3_path: str | None) -> None:
+    """Synthesize a program for every entry of SPECS (written by `plans infer`).
+
+    For each program the kept demonstrations (after filtering) are given to the solver one sketch of
+    the cost ladder at a time; the first satisfiable sketch wins. Re-running the same command skips
+    the programs already in --out. Provenance goes to OUT.meta.json.
+    """
+    from plans_py.synth.runner import default_backend, run_solve
+
+    if backend is None:
+        backend, why = default_backend()
+        click.echo(f"backend: {backend} ({why})", err=True)
+    config = FilterConfig(filter_mode, action_threshold, perception_threshold)
+    bar: Progress | None = None
+
+    def on_start(total: int, todo: int) -> None:
+        nonlocal bar
+        if todo < total:
+            click.echo(f"{out}: {total - todo} of {total} programs already solved, resuming", err=True)
+        bar = Progress(total, f"solve {backend}/{filter_mode}")
+
+    start = time.perf_counter()
+    try:
+        counts = run_solve(specs, out, backend, profile, config, workers, timeout_s, z3_path,
+                           progress=lambda done: bar and bar(done), on_start=on_start)
+    finally:
+        if bar is not None:
+            bar.close()
+    summary = ", ".join(f"{status} {count}" for status, count in sorted(counts.items()))
+    click.echo(f"{out}: {summary} ({time.perf_counter() - start:.1f} s)")
