@@ -141,6 +141,16 @@ def test_loop_must_end_exactly_at_the_end_of_the_demo():
     assert to_string(to_program(outcome.filled, KAREL)) == "DEF run m( WHILE c( frontIsClear c) w( move w) m)"
 
 
+def test_a_perception_vector_with_nothing_true():
+    # Regression: on such a row a while condition is just its negation flag.
+    sketch = Sketch("w", (Actions(0), WhileSlot(1), Actions(1)))
+    demos = make_demos([((0, 0, 1), [[1, 0, 0, 0, 0], [1, 0, 0, 0, 0], [0, 0, 0, 0, 0], [0, 0, 0, 0, 0]]),
+                        ((1,), [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]])])
+    outcome = Z3Backend().solve(Query(sketch, demos, 5, 5, None), 10)
+    assert outcome.status == "sat"
+    assert to_string(to_program(outcome.filled, KAREL)) == "DEF run m( WHILE c( frontIsClear c) w( move w) turnLeft m)"
+
+
 actions_st = st.integers(0, 4)
 
 

@@ -174,7 +174,8 @@ class _Encoder:
         conds = []
         for row in demo.perceptions:
             h = percept.holds(row)
-            conds.append(_not(negated) if h is False else z3.Xor(h, negated))
+            # h is False (no perception true in this row): the condition is just the negation flag.
+            conds.append(negated if h is False else z3.Xor(h, negated))
         out: list = [False] * len(reach)
 
         def iterate(visit: list, v: int, target: list) -> None:

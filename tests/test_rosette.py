@@ -1,0 +1,104 @@
+"""The Rosette 4 backend (needs Racket + Rosette; skipped, with the reason, where they are absent)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from plans_py.dsl import KAREL, parse
+from plans_py.dsl.semantics import consistent
+from plans_py.synth.backend import Query, make_demos
+from plans_py.synth.rosette_backend import RosetteBackend, decode_answer, encode_query, rosette_available
+from plans_py.synth.sketches import PROFILES, Actions, Sketch, WhileSlot, run_filled
+from plans_py.synth.z3_backend import Z3Backend
+
+USABLE, REASON = rosette_available()
+pytestmark = [pytest.mark.rosette, pytest.mark.skipif(not USABLE, reason=REASON)]
+PAPER = PROFILES["paper"]
+
+
+@pytest.fixture(scope="module")
+def rosette():
+    backend = RosetteBackend()
+    yield backend
+    backend.close()
+
+
+def random_demos(seed: int, count: int):
+    """Demos of `move` while frontIsClear, then turnLeft, on random traces."""
+    rng = np.random.default_rng(seed)
+    demos = []
+    for _ in range(count):
+        steps = int(rng.integers(0, 6))
+        rows = (rng.random((steps + 2, 5)) < 0.5).tolist()
+        for row in rows[:steps]:
+            row[0] = True
+        rows[steps][0] = False
+        demos.append(((0,) * steps + (1,), rows))
+    return make_demos(demos)
+
+
+def test_query_round_trip_and_answers(rosette):
+    demos = random_demos(1, 3)
+    query = Query(PAPER.ladder("karel")[1], demos, 5, 5, None)
+    assert encode_query(query).startswith("(query (actions 5) (percepts 5) (loop real) (sketch (block 0)")
+    outcome = rosette.solve(query, 30)
+    assert outcome.status == "sat"
+    for demo in demos:
+        assert run_filled(outcome.filled, demo.perceptions, None, 30) == demo.actions
+    assert decode_answer("(unsat)", query)[0] == "unsat"
+    assert decode_answer('(error "boom")', query) == ("error", None, "racket: boom")
+
+
+@settings(max_examples=12, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(st.integers(0, 2**31), st.integers(1, 4), st.sampled_from([None, 4]))
+def test_rosette_and_z3_agree(rosette, seed, count, bound):
+    demos = random_demos(seed, count)
+    for sketch in PROFILES["paper"].ladder("karel")[:3] + (PROFILES["paper"].ladder("karel")[10],):
+        query = Query(sketch, demos, 5, 5, bound)
+        a, b = rosette.solve(query, 30), Z3Backend().solve(query, 30)
+        assert a.status == b.status, (sketch.name, a.message)
+        if a.status == "sat":
+            for demo in demos:
+                assert run_filled(a.filled, demo.perceptions, bound, 30) == demo.actions
+
+
+def test_timeout_kills_and_replaces_the_worker(rosette):
+    demos = random_demos(5, 10)
+    hard = Query(PAPER.ladder("karel")[-1], demos, 5, 5, None)
+    outcome = rosette.solve(hard, 0.001)
+    assert outcome.status == "timeout" and "replaced" in outcome.message
+    restarted = rosette.solve(Query(Sketch("s", (Actions(0), WhileSlot(1), Actions(1))), demos, 5, 5, None), 60)
+    assert restarted.status == "sat"
+
+
+def test_racket_errors_come_back_with_their_message(rosette):
+    worker = rosette._worker()
+    answer = worker.ask("(query (actions 5))", 30)
+    assert answer.startswith("(error") and "percepts" in answer
+
+
+def test_missing_racket_says_how_to_install(monkeypatch):
+    import plans_py.synth.rosette_backend as rb
+
+    monkeypatch.setattr(rb.shutil, "which", lambda name: None)
+    usable, reason = rb.rosette_available()
+    assert not usable and "apt-get install racket" in reason and "raco pkg install rosette" in reason
+
+
+def test_solve_program_with_rosette_checks_with_the_dsl(rosette):
+    from plans_py.synth.filtering import FilterConfig
+    from plans_py.synth.search import SearchConfig, solve_program
+    from plans_py.synth.specs import DemoSpec, ProgramSpec
+
+    demos = random_demos(9, 4)
+    spec = ProgramSpec("p", tuple(
+        DemoSpec(i, d.actions, np.ones(len(d.actions)), np.array(d.perceptions), np.ones((len(d.perceptions), 5)))
+        for i, d in enumerate(demos)))
+    result = solve_program(spec, rosette, SearchConfig("karel", KAREL, PAPER, FilterConfig("static"), 30))
+    assert result["status"] == "solved" and result["backend"] == "rosette"
+    program = parse(result["program"], KAREL)
+    assert all(consistent(program, KAREL, d.actions, d.perceptions) for d in demos)
