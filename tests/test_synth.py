@@ -203,6 +203,13 @@ def test_z3_finds_a_filling_that_reproduces_every_demo(filled, seed, bound):
             assert consistent(to_program(outcome.filled, KAREL), KAREL, demo.actions, demo.perceptions)
 
 
+def test_every_z3_query_has_a_timeout():
+    rng = np.random.default_rng(0)
+    demos = make_demos([((0,) * 15, (rng.random((16, 5)) < 0.5).tolist()) for _ in range(10)])
+    outcome = Z3Backend().solve(Query(PAPER.ladder("karel")[-1], demos, 5, 5, None), 0.001)
+    assert outcome.status == "timeout" and outcome.filled is None
+
+
 def test_contradictory_demos_are_unsat():
     same = [[1, 0, 0, 0, 1]] * 3
     demos = make_demos([((0, 0), same), ((1, 1), same)])

@@ -39,113 +39,138 @@ from plans_py.synth.sketches import (
 )
 
 
-def _and(*parts):
-    """Conjunction that folds Python constants: False absorbs, True disappears."""
-    terms = []
-    for part in parts:
-        if part is False:
+class _Text:
+    """SMT-LIB text of one query. Building z3py terms costs a C call per node; text costs a string
+    join, and z3 parses the whole query at once. Every intermediate guard gets a `define-fun` name,
+    so shared subterms stay shared. Guards that are certainly true/false are Python True/False."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+        self.count = 0
+
+    def declare(self, name: str, sort: str) -> str:
+        self.lines.append(f"(declare-const {name} {sort})")
+        return name
+
+    def define(self, expr):
+        if isinstance(expr, bool) or " " not in expr:
+            return expr
+        self.count += 1
+        name = f"g{self.count}"
+        self.lines.append(f"(define-fun {name} () Bool {expr})")
+        return name
+
+    def require(self, expr) -> None:
+        self.lines.append(f"(assert {'false' if expr is False else 'true' if expr is True else expr})")
+
+    @staticmethod
+    def and_(*parts):
+        terms = []
+        for part in parts:
+            if part is False:
+                return False
+            if part is not True:
+                terms.append(part)
+        if not terms:
+            return True
+        return terms[0] if len(terms) == 1 else f"(and {' '.join(terms)})"
+
+    @staticmethod
+    def or_(parts):
+        terms = []
+        for part in parts:
+            if part is True:
+                return True
+            if part is not False:
+                terms.append(part)
+        if not terms:
             return False
-        if part is not True:
-            terms.append(part)
-    if not terms:
-        return True
-    return terms[0] if len(terms) == 1 else z3.And(*terms)
+        return terms[0] if len(terms) == 1 else f"(or {' '.join(terms)})"
 
-
-def _or(a, b):
-    if a is True or b is True:
-        return True
-    if a is False:
-        return b
-    if b is False:
-        return a
-    return z3.Or(a, b)
-
-
-def _not(a):
-    return (not a) if isinstance(a, bool) else z3.Not(a)
+    @staticmethod
+    def not_(a):
+        return (not a) if isinstance(a, bool) else f"(not {a})"
 
 
 class _Block:
     """Holes of one action block: a length and max_len action indices."""
 
-    def __init__(self, name: str, min_len: int, max_len: int, num_actions: int, constraints: list) -> None:
+    def __init__(self, text: _Text, name: str, min_len: int, max_len: int, num_actions: int) -> None:
+        self.text = text
         self.max_len = max_len
         self.min_len = min_len
-        self.length = z3.Int(f"{name}_len")
-        self.acts = [z3.Int(f"{name}_a{j}") for j in range(max_len)]
-        self.is_len = [self.length == j for j in range(max_len + 1)]
-        constraints.append(z3.And(self.length >= min_len, self.length <= max_len))
+        self.length = text.declare(f"{name}_len", "Int")
+        self.acts = [text.declare(f"{name}_a{j}", "Int") for j in range(max_len)]
+        text.require(f"(and (<= {min_len} {self.length}) (<= {self.length} {max_len}))")
         for act in self.acts:
-            constraints.append(z3.And(act >= 0, act < num_actions))
-        self._eq: dict[tuple[int, int], z3.BoolRef] = {}
-
-    def act_is(self, j: int, action: int) -> z3.BoolRef:
-        key = (j, action)
-        if key not in self._eq:
-            self._eq[key] = self.acts[j] == action
-        return self._eq[key]
+            text.require(f"(and (<= 0 {act}) (< {act} {num_actions}))")
+        self.is_len = [f"(= {self.length} {j})" for j in range(max_len + 1)]
 
     def runs(self, demo: Demo, v: int):
         """(j, guard) for every length j this block can have when it starts at v."""
         n = len(demo.actions)
-        match = True
-        for j in range(0, min(self.max_len, n - v) + 1):
+        top = min(self.max_len, n - v)
+        match: list[str] = []
+        for j in range(top + 1):
             if j >= self.min_len:
-                yield j, _and(self.is_len[j], match)
-            if j < min(self.max_len, n - v):
-                match = _and(match, self.act_is(j, demo.actions[v + j]))
+                yield j, self.text.and_(self.is_len[j], *match)
+            if j < top:
+                match.append(f"(= {self.acts[j]} {demo.actions[v + j]})")
 
     def step(self, reach: list, demo: Demo) -> list:
-        out: list = [False] * len(reach)
+        into: list[list] = [[] for _ in reach]
         for v, r in enumerate(reach):
             if r is False:
                 continue
             for j, guard in self.runs(demo, v):
-                out[v + j] = _or(out[v + j], _and(r, guard))
-        return out
+                into[v + j].append(self.text.and_(r, guard))
+        return [self.text.define(self.text.or_(parts)) for parts in into]
 
     def value(self, model: z3.ModelRef) -> tuple[int, ...]:
-        length = model.eval(self.length, model_completion=True).as_long()
-        return tuple(model.eval(a, model_completion=True).as_long() for a in self.acts[:length])
+        length = model.eval(z3.Int(self.length), model_completion=True).as_long()
+        return tuple(model.eval(z3.Int(a), model_completion=True).as_long() for a in self.acts[:length])
 
 
 class _Percept:
     """A perception index hole; `holds(row)` is its value on one concrete perception vector."""
 
-    def __init__(self, name: str, num_perceptions: int, constraints: list) -> None:
-        self.index = z3.Int(f"{name}_p")
-        constraints.append(z3.And(self.index >= 0, self.index < num_perceptions))
+    def __init__(self, text: _Text, name: str, num_perceptions: int) -> None:
+        self.text = text
+        self.index = text.declare(f"{name}_p", "Int")
+        text.require(f"(and (<= 0 {self.index}) (< {self.index} {num_perceptions}))")
         self._cache: dict[tuple[bool, ...], object] = {}
 
     def holds(self, row: tuple[bool, ...]):
         if row not in self._cache:
-            true_at = [self.index == k for k, value in enumerate(row) if value]
-            self._cache[row] = z3.Or(true_at) if len(true_at) > 1 else (true_at[0] if true_at else False)
+            true_at = [f"(= {self.index} {k})" for k, value in enumerate(row) if value]
+            self._cache[row] = self.text.define(self.text.or_(true_at))
         return self._cache[row]
 
 
 class _Encoder:
     def __init__(self, query: Query) -> None:
         self.query = query
-        self.constraints: list = []
+        self.text = _Text()
         self.holes: list = []
-        a, p = query.num_actions, query.num_perceptions
+        a, p, text = query.num_actions, query.num_perceptions, self.text
         for s, slot in enumerate(query.sketch.slots):
             name = f"s{s}"
             if isinstance(slot, Actions):
-                self.holes.append(_Block(name, 0, slot.max_len, a, self.constraints))
+                self.holes.append(_Block(text, name, 0, slot.max_len, a))
             elif isinstance(slot, IfSlot):
-                then = _Block(f"{name}_then", 0, slot.branch_max, a, self.constraints)
-                orelse = _Block(f"{name}_else", 0, slot.branch_max, a, self.constraints)
-                self.constraints.append(then.length + orelse.length >= 1)
-                self.holes.append((_Percept(name, p, self.constraints), then, orelse))
+                then = _Block(text, f"{name}_then", 0, slot.branch_max, a)
+                orelse = _Block(text, f"{name}_else", 0, slot.branch_max, a)
+                text.require(f"(>= (+ {then.length} {orelse.length}) 1)")
+                self.holes.append((_Percept(text, name, p), then, orelse))
             else:
-                negated = z3.Bool(f"{name}_neg")
-                body = _Block(f"{name}_body", 1, slot.body_max, a, self.constraints)
-                self.holes.append((_Percept(name, p, self.constraints), negated, body))
+                negated = text.declare(f"{name}_neg", "Bool")
+                body = _Block(text, f"{name}_body", 1, slot.body_max, a)
+                self.holes.append((_Percept(text, name, p), negated, body))
         for demo in query.demos:
             self.encode_demo(demo)
+
+    def smt2(self) -> str:
+        return "\n".join(self.text.lines)
 
     def encode_demo(self, demo: Demo) -> None:
         n = len(demo.actions)
@@ -157,49 +182,52 @@ class _Encoder:
                 reach = self.if_else(hole, reach, demo)
             else:
                 reach = self.loop(hole, reach, demo, self.query.max_iterations)
-        if reach[n] is False:
-            self.constraints.append(z3.BoolVal(False))
-        elif reach[n] is not True:
-            self.constraints.append(reach[n])
+        # The run ends exactly where the demonstration ends.
+        self.text.require(reach[n])
 
     def if_else(self, hole, reach: list, demo: Demo) -> list:
         percept, then, orelse = hole
+        t = self.text
         holds = [percept.holds(row) for row in demo.perceptions]
-        a = then.step([_and(r, h) for r, h in zip(reach, holds, strict=True)], demo)
-        b = orelse.step([_and(r, _not(h)) for r, h in zip(reach, holds, strict=True)], demo)
-        return [_or(x, y) for x, y in zip(a, b, strict=True)]
+        a = then.step([t.and_(r, h) for r, h in zip(reach, holds, strict=True)], demo)
+        b = orelse.step([t.and_(r, t.not_(h)) for r, h in zip(reach, holds, strict=True)], demo)
+        return [t.define(t.or_([x, y])) for x, y in zip(a, b, strict=True)]
 
     def loop(self, hole, reach: list, demo: Demo, bound: int | None) -> list:
         percept, negated, body = hole
+        t = self.text
         conds = []
         for row in demo.perceptions:
             h = percept.holds(row)
             # h is False (no perception true in this row): the condition is just the negation flag.
-            conds.append(negated if h is False else z3.Xor(h, negated))
-        out: list = [False] * len(reach)
+            conds.append(negated if h is False else t.define(f"(xor {h} {negated})"))
+        size = len(reach)
+        exits: list[list] = [[] for _ in range(size)]
 
-        def iterate(visit: list, v: int, target: list) -> None:
-            go = _and(visit[v], conds[v])
+        def iterate(visit: list, v: int, target: list[list]) -> None:
+            go = t.and_(visit[v], conds[v])
             if go is False:
                 return
             for j, guard in body.runs(demo, v):
-                target[v + j] = _or(target[v + j], _and(go, guard))
+                target[v + j].append(t.and_(go, guard))
 
         if bound is None:
             visit = list(reach)
-            for v in range(len(reach)):
-                out[v] = _or(out[v], _and(visit[v], _not(conds[v])))
-                iterate(visit, v, visit)
-            return out
+            incoming: list[list] = [[] for _ in range(size)]
+            for v in range(size):
+                visit[v] = t.define(t.or_([reach[v], *incoming[v]]))
+                exits[v].append(t.and_(visit[v], t.not_(conds[v])))
+                iterate(visit, v, incoming)
+            return [t.define(t.or_(parts)) for parts in exits]
         visit = list(reach)
         for _ in range(bound):
-            following: list = [False] * len(reach)
-            for v in range(len(reach)):
-                out[v] = _or(out[v], _and(visit[v], _not(conds[v])))
+            following: list[list] = [[] for _ in range(size)]
+            for v in range(size):
+                exits[v].append(t.and_(visit[v], t.not_(conds[v])))
                 iterate(visit, v, following)
-            visit = following
+            visit = [t.define(t.or_(parts)) for parts in following]
         # The silent exit after `bound` iterations, whatever the condition says.
-        return [_or(o, x) for o, x in zip(out, visit, strict=True)]
+        return [t.define(t.or_([*parts, x])) for parts, x in zip(exits, visit, strict=True)]
 
     def filled(self, model: z3.ModelRef) -> FilledSketch:
         fills: list[Fill] = []
@@ -208,15 +236,21 @@ class _Encoder:
                 fills.append(BlockFill(hole.value(model)))
             elif isinstance(slot, IfSlot):
                 percept, then, orelse = hole
-                index = model.eval(percept.index, model_completion=True).as_long()
+                index = model.eval(z3.Int(percept.index), model_completion=True).as_long()
                 fills.append(IfFill(index, then.value(model), orelse.value(model)))
             else:
                 assert isinstance(slot, WhileSlot)
                 percept, negated, body = hole
-                index = model.eval(percept.index, model_completion=True).as_long()
-                neg = z3.is_true(model.eval(negated, model_completion=True))
+                index = model.eval(z3.Int(percept.index), model_completion=True).as_long()
+                neg = z3.is_true(model.eval(z3.Bool(negated), model_completion=True))
                 fills.append(WhileFill(index, neg, body.value(model)))
         return FilledSketch(self.query.sketch, tuple(fills))
+
+
+def _solver() -> z3.Solver:
+    """A one-shot solver with z3's preprocessing: `z3.Solver()` is incremental and skips it, which is
+    about 10x slower on these queries (benchmarks/solver.py)."""
+    return z3.Then("simplify", "propagate-values", "solve-eqs", "elim-uncnstr", "smt").solver()
 
 
 class Z3Backend:
@@ -228,9 +262,9 @@ class Z3Backend:
         start = time.perf_counter()
         try:
             encoder = _Encoder(query)
-            solver = z3.Solver()
+            solver = _solver()
             solver.set("timeout", max(1, int(timeout_s * 1000)))
-            solver.add(*encoder.constraints)
+            solver.from_string(encoder.smt2())
             answer = solver.check()
             if answer == z3.sat:
                 filled = encoder.filled(solver.model())
