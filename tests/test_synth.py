@@ -354,3 +354,42 @@ def test_cli_infer_needs_exactly_one_source(dataset, tmp_path):
     assert neither.exit_code != 0 and "either RUN_DIR" in neither.output
     both = runner.invoke(cli, ["infer", str(dataset), str(tmp_path), "--oracle", "--out", str(tmp_path / "x.h5")])
     assert both.exit_code != 0
+
+
+def test_vizdoom_prefers_if_and_accepts_every_filter():
+    from plans_py.dsl import VIZDOOM
+
+    # IF ISTHERE Demon: ATTACK, then MOVE_FORWARD  (perception 0 = ISTHERE Demon)
+    def demo(index, demon):
+        rows = [[demon, 0, 0, 0, 0, 0]] * (3 if demon else 2)
+        actions = (6, 0) if demon else (0,)
+        return demo_spec(index, actions, rows, perception_conf=0.95)
+
+    spec = ProgramSpec("v", (demo(0, 1), demo(1, 0), demo(2, 1)))
+    for mode in ("none", "static", "dynamic"):
+        result = solve_program(spec, Z3Backend(), SearchConfig("vizdoom", VIZDOOM, PAPER, FilterConfig(mode), 10))
+        assert result["status"] == "solved" and result["sketch"] == "1_if_0_while", result
+        assert result["program"] == "DEF run m( IF c( ISTHERE Demon c) i( ATTACK i) MOVE_FORWARD m)"
+
+
+def test_plans2020_profile_runs_with_the_original_bounds(oracle):
+    config = SearchConfig("karel", KAREL, PLANS2020, FilterConfig("none"), 30)
+    backend = Z3Backend()
+    with Specs(oracle) as specs:
+        results = [solve_program(spec, backend, config) for spec in list(specs)[:8]]
+    assert all(r["status"] in ("solved", "unsat") and r["profile"] == "plans2020" for r in results)
+    assert sum(r["status"] == "solved" for r in results) >= 6
+    for slot in PLANS2020.ladder("karel")[-1].slots:
+        assert getattr(slot, "body_max", 3) == 3
+
+
+@settings(max_examples=40, deadline=None)
+@given(filled_sketches(), st.integers(0, 2**31))
+def test_hoisting_a_common_suffix_changes_no_run(filled, seed):
+    from plans_py.synth.sketches import hoist_common_suffix
+
+    hoisted = hoist_common_suffix(filled)
+    rng = np.random.default_rng(seed)
+    for _ in range(5):
+        rows = rng.random((30, 5)) < 0.5
+        assert run_filled(hoisted, rows, None, 25) == run_filled(filled, rows, None, 25)

@@ -45,7 +45,10 @@ def solve(specs: Path, out: Path, filter_mode: str, backend: str | None, profile
 
     if backend is None:
         backend, why = default_backend()
-        click.echo(f"backend: {backend} ({why})", err=True)
+        choice = f"default: {backend} ({why})"
+        click.echo(f"backend: {choice}", err=True)
+    else:
+        choice = f"--backend {backend}"
     config = FilterConfig(filter_mode, action_threshold, perception_threshold)
     bar: Progress | None = None
 
@@ -57,7 +60,7 @@ def solve(specs: Path, out: Path, filter_mode: str, backend: str | None, profile
 
     start = time.perf_counter()
     try:
-        counts = run_solve(specs, out, backend, profile, config, workers, timeout_s, z3_path,
+        counts = run_solve(specs, out, backend, profile, config, workers, timeout_s, z3_path, backend_choice=choice,
                            progress=lambda done: bar and bar(done), on_start=on_start)
     finally:
         if bar is not None:

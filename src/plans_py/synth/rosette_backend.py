@@ -32,8 +32,9 @@ STARTUP_TIMEOUT_S = 120.0
 INSTALL_HINT = "install Racket (`apt-get install racket`) and Rosette 4 (`raco pkg install rosette`)"
 
 
-class RosetteUnavailable(RuntimeError):
-    """Racket or Rosette is missing or the worker cannot start; the message says how to fix it."""
+class RosetteUnavailable(ValueError):
+    """Racket or Rosette is missing or the worker cannot start; the message says how to fix it.
+    (A ValueError, so that the CLI shows it as one line.)"""
 
 
 def find_z3(z3_path: str | None = None) -> str | None:

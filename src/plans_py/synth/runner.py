@@ -88,7 +88,7 @@ def _solve_one(program_id: str) -> dict:
 def run_solve(
     specs_path: str | Path, out: str | Path, backend: str, profile: str = "paper",
     filter_config: FilterConfig | None = None, workers: int = 1, timeout_s: float = 60.0,
-    z3_path: str | None = None, ids: list[str] | None = None,
+    z3_path: str | None = None, ids: list[str] | None = None, backend_choice: str | None = None,
     progress: Callable[[int], None] | None = None, on_start: Callable[[int, int], None] | None = None,
 ) -> dict:
     """Solve every program of `specs_path` not yet in `out`; returns counts by status."""
@@ -122,6 +122,7 @@ def run_solve(
         "plans solve", specs=str(specs_path), specs_provenance=specs_provenance, backend=probe.describe(),
         profile=profile, filter=filter_config.__dict__ | {"proportions": list(filter_config.proportions)},
         timeout_s=timeout_s, workers=workers, keys=list(RESULT_KEYS),
+        backend_choice=backend_choice or f"--backend {backend}",
     )
     probe.close()
     out.parent.mkdir(parents=True, exist_ok=True)

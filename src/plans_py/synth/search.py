@@ -15,7 +15,7 @@ from plans_py.dsl.syntax import to_string
 from plans_py.dsl.vocab import Vocabulary
 from plans_py.synth.backend import Backend, Query, make_demos
 from plans_py.synth.filtering import FilterConfig, filter_steps
-from plans_py.synth.sketches import Profile, run_filled, to_program
+from plans_py.synth.sketches import Profile, hoist_common_suffix, run_filled, to_program
 from plans_py.synth.specs import ProgramSpec
 
 RESULT_KEYS = (
@@ -78,6 +78,7 @@ def solve_program(spec: ProgramSpec, backend: Backend, config: SearchConfig) -> 
 
 def _accept(filled, demos, config: SearchConfig, timeouts: list[str]) -> dict:
     """Turn a model into the program line, re-checking it independently of the backend."""
+    filled = hoist_common_suffix(filled)
     try:
         program = to_program(filled, config.vocab)
     except ValueError as error:

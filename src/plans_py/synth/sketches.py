@@ -178,6 +178,27 @@ class FilledSketch:
                 raise ValueError(f"sketch {self.sketch.name}: fill {fill!r} does not fit slot {slot!r}")
 
 
+def hoist_common_suffix(filled: FilledSketch) -> FilledSketch:
+    """Move actions that end both branches of an if into the block after it, where that block has room.
+
+    The solver returns any model of a sketch (no minimality inside a sketch, plans-original.md 6.A.3),
+    and it often duplicates a trailing action into both branches. Hoisting is exact: the program emits
+    the same actions on every trace, so consistency is unchanged; it only gives the shorter program.
+    """
+    slots, fills = filled.sketch.slots, list(filled.fills)
+    for i, (slot, fill) in enumerate(zip(slots, fills, strict=True)):
+        if not isinstance(fill, IfFill) or i + 1 >= len(slots) or not isinstance(slots[i + 1], Actions):
+            continue
+        then, orelse, after = fill.then, fill.orelse, fills[i + 1].actions
+        while (then and orelse and then[-1] == orelse[-1] and len(then) + len(orelse) > 2
+               and len(after) < slots[i + 1].max_len):
+            after = (then[-1], *after)
+            then, orelse = then[:-1], orelse[:-1]
+        fills[i] = IfFill(fill.percept, then, orelse)
+        fills[i + 1] = BlockFill(after)
+    return FilledSketch(filled.sketch, tuple(fills))
+
+
 def to_program(filled: FilledSketch, vocab: Vocabulary) -> Program:
     """The DSL program of a filled sketch (an if with an empty then-branch becomes `IF not p`)."""
 

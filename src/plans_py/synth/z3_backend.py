@@ -1,10 +1,12 @@
 """The sketch semantics encoded directly with z3py, in process (no Racket needed).
 
-The same interpreter as rosette/worker.rkt, written against z3 terms: holes are z3 constants shared by
-every demonstration; a run over one concrete trace is followed as a *set of positions*, reach[v]
-being a Boolean term "the run is at position v" (v actions emitted so far). Positions are concrete,
-so every perception and action is read from the trace directly; guards that are certainly false are
-dropped while building (Python `False`), which keeps the formula small.
+The same interpreter as rosette/worker.rkt: holes are z3 constants shared by every demonstration; a
+run over one concrete trace is followed as a *set of positions*, reach[v] being a Boolean term "the run
+is at position v" (v actions emitted so far). Positions are concrete, so every perception and action is
+read from the trace directly; guards that are certainly false are dropped while building (Python
+`False`), which keeps the formula small. The query is written as SMT-LIB text (one `define-fun` per
+guard, so sharing is kept), parsed by z3py and solved in process by a one-shot solver with z3's
+preprocessing tactics.
 
 * An action block of length L (a hole in 0..N) moves v to v + L when its first L action holes equal
   the demo's next L actions.
