@@ -186,7 +186,8 @@ def hoist_common_suffix(filled: FilledSketch) -> FilledSketch:
     the same actions on every trace, so consistency is unchanged; it only gives the shorter program.
     """
     slots, fills = filled.sketch.slots, list(filled.fills)
-    for i, (slot, fill) in enumerate(zip(slots, fills, strict=True)):
+    for i in range(len(slots)):
+        fill = fills[i]
         if not isinstance(fill, IfFill) or i + 1 >= len(slots) or not isinstance(slots[i + 1], Actions):
             continue
         then, orelse, after = fill.then, fill.orelse, fills[i + 1].actions
