@@ -91,7 +91,8 @@ def main() -> None:
     if truth:
         ladder = prof.ladder(env)
         inside = [i for i in ids if in_search_space(truth[i], ladder, vocab) is not None]
-        print(f"ground truth in the search space: {len(inside)}/{len(ids)}")
+        note = "" if prof.max_iterations is None else " (syntactically; bounded loops may cut a long loop short)"
+        print(f"ground truth in the search space{note}: {len(inside)}/{len(ids)}")
         by_id = {name: {r["id"]: r for r in results[name]} for name in names}
         for name in names:
             solved = sum(by_id[name][i]["status"] == "solved" for i in inside)

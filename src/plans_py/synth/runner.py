@@ -156,12 +156,18 @@ def run_solve(
                 _STATE["specs"].close()
                 _STATE.clear()
         else:
-            with ProcessPoolExecutor(
+            pool = ProcessPoolExecutor(
                 workers, initializer=_init_worker, initargs=(str(specs_path), backend, z3_path, config),
-            ) as pool:
+            )
+            try:
                 # Lines are written in the order programs finish, so nothing done waits on a slow one.
                 for future in as_completed([pool.submit(_solve_one, program_id) for program_id in todo]):
                     write(future.result())
+            except BaseException:
+                # Ctrl-C or a failure: drop the queued programs at once; what is written stays valid.
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+            pool.shutdown()
     meta["counts"] = counts
     write_json_atomic(f"{out}.meta.json", meta)
     return counts
