@@ -115,9 +115,9 @@ def run_solve(
                 f"{out}: already holds results made with {theirs}, not {mine}; choose another --out"
             )
     todo = [i for i in program_ids if i not in done]
+    probe = make_backend(backend, z3_path)  # fails here, before any work, if the backend is missing
     if on_start is not None:
         on_start(len(program_ids), len(todo))
-    probe = make_backend(backend, z3_path)
     meta = provenance(
         "plans solve", specs=str(specs_path), specs_provenance=specs_provenance, backend=probe.describe(),
         profile=profile, filter=filter_config.__dict__ | {"proportions": list(filter_config.proportions)},
