@@ -13,6 +13,7 @@ from plans_py.synth.backend import Query, make_demos
 from plans_py.synth.rosette_backend import RosetteBackend, decode_answer, encode_query, rosette_available
 from plans_py.synth.sketches import PROFILES, Actions, Sketch, WhileSlot, run_filled
 from plans_py.synth.z3_backend import Z3Backend
+from test_synth import filled_sketches, traces_for  # the same generators as the Z3 tests
 
 USABLE, REASON = rosette_available()
 pytestmark = [pytest.mark.rosette, pytest.mark.skipif(not USABLE, reason=REASON)]
@@ -102,3 +103,21 @@ def test_solve_program_with_rosette_checks_with_the_dsl(rosette):
     assert result["status"] == "solved" and result["backend"] == "rosette"
     program = parse(result["program"], KAREL)
     assert all(consistent(program, KAREL, d.actions, d.perceptions) for d in demos)
+
+
+@settings(max_examples=15, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(st.data(), st.integers(0, 2**31), st.sampled_from([None, 4]))
+def test_rosette_and_z3_agree_on_random_sketches(rosette, data, seed, bound):
+    filled = data.draw(filled_sketches())
+    demos = traces_for(filled, seed, 3, bound)
+    if not demos:
+        return
+    # the generating sketch is sat; a shorter prefix of the ladder may or may not be
+    for sketch in (filled.sketch, PAPER.ladder("karel")[0], PAPER.ladder("karel")[1]):
+        query = Query(sketch, demos, 5, 5, bound)
+        a, b = rosette.solve(query, 60), Z3Backend().solve(query, 60)
+        assert a.status == b.status, (sketch.name, a.message, b.message)
+        if a.status == "sat":
+            for demo in demos:
+                assert run_filled(a.filled, demo.perceptions, bound, 40) == demo.actions
