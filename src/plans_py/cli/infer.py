@@ -6,8 +6,6 @@ from pathlib import Path
 
 import click
 
-from plans_py.cli.common import Progress
-
 
 @click.command()
 @click.argument("dataset_dir", type=click.Path(file_okay=False, path_type=Path))
@@ -41,7 +39,10 @@ def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, spli
 
             summary = oracle_specs(dataset_dir, out, split=split, k=k, noise=noise, seed=seed, progress=bar)
         else:
-            from plans_py.neural.infer import infer_specs
+            try:
+                from plans_py.neural.infer import infer_specs
+            except ImportError as error:
+                raise click.ClickException(f"network inference is unavailable here ({error}); use --oracle") from None
 
             summary = infer_specs(dataset_dir, run_dir, out, split=split, k=k, batch_size=batch_size,
                                   device=device, progress=bar)
@@ -68,5 +69,3 @@ class _bar:
         if self.bar is not None:
             self.bar.close()
 
-
-__all__ = ["Progress", "infer"]
