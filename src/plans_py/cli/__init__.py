@@ -10,7 +10,9 @@ from plans_py.cli.common import run_cli
 from plans_py.cli.compare import compare
 from plans_py.cli.evaluate import evaluate
 from plans_py.cli.generate import generate
+from plans_py.cli.infer import infer
 from plans_py.cli.show import show
+from plans_py.cli.solve import solve
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -23,13 +25,15 @@ def cli() -> None:
     \b
       plans generate   benchmark datasets (demo2program layout)
       plans show       print a program and render its demonstrations
+      plans infer      specifications (actions, perceptions, confidences) per demo: network or --oracle
+      plans solve      synthesize one program per specs entry (filter x sketch ladder)
+      plans evaluate   execution / program / sequence accuracy of solutions
+      plans compare    several results.json side by side
     """
 
 
-cli.add_command(generate)
-cli.add_command(show)
-cli.add_command(evaluate)
-cli.add_command(compare)
+for command in (generate, show, infer, solve, evaluate, compare):
+    cli.add_command(command)
 
 
 def main() -> None:

@@ -1,0 +1,286 @@
+"""The sketch semantics encoded directly with z3py, in process (no Racket needed).
+
+The same interpreter as rosette/worker.rkt: holes are z3 constants shared by every demonstration; a
+run over one concrete trace is followed as a *set of positions*, reach[v] being a Boolean term "the run
+is at position v" (v actions emitted so far). Positions are concrete, so every perception and action is
+read from the trace directly; guards that are certainly false are dropped while building (Python
+`False`), which keeps the formula small. The query is written as SMT-LIB text (one `define-fun` per
+guard, so sharing is kept), parsed by z3py and solved in process by a one-shot solver with z3's
+preprocessing tactics.
+
+* An action block of length L (a hole in 0..N) moves v to v + L when its first L action holes equal
+  the demo's next L actions.
+* An if-else reads the concrete perception vector at v and continues with one branch.
+* A while loop (real semantics) checks its condition at every visited position: false exits there,
+  true runs the body (1..B actions, which must match and fit) and visits a later position. Positions
+  only grow, so one pass in increasing v computes all visits: a demo of n actions allows at most
+  n + 1 condition checks, a bound that comes from the data. A visit at the end of the trace with the
+  condition true reaches nothing, so that filling is infeasible, never silently cut.
+* With `max_iterations` (profile plans2020) visits are also indexed by the iteration count and the loop
+  exits silently after that many iterations, as the original's bounded loop did.
+
+The query asserts reach[n] after the last slot: the run ends exactly where the demonstration ends.
+"""
+
+from __future__ import annotations
+
+import time
+
+import z3
+
+from plans_py.synth.backend import Demo, Outcome, Query
+from plans_py.synth.sketches import (
+    Actions,
+    BlockFill,
+    Fill,
+    FilledSketch,
+    IfFill,
+    IfSlot,
+    WhileFill,
+    WhileSlot,
+)
+
+
+class _Text:
+    """SMT-LIB text of one query. Building z3py terms costs a C call per node; text costs a string
+    join, and z3 parses the whole query at once. Every intermediate guard gets a `define-fun` name,
+    so shared subterms stay shared. Guards that are certainly true/false are Python True/False."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+        self.count = 0
+
+    def declare(self, name: str, sort: str) -> str:
+        self.lines.append(f"(declare-const {name} {sort})")
+        return name
+
+    def define(self, expr):
+        if isinstance(expr, bool) or " " not in expr:
+            return expr
+        self.count += 1
+        name = f"g{self.count}"
+        self.lines.append(f"(define-fun {name} () Bool {expr})")
+        return name
+
+    def require(self, expr) -> None:
+        self.lines.append(f"(assert {'false' if expr is False else 'true' if expr is True else expr})")
+
+    @staticmethod
+    def and_(*parts):
+        terms = []
+        for part in parts:
+            if part is False:
+                return False
+            if part is not True:
+                terms.append(part)
+        if not terms:
+            return True
+        return terms[0] if len(terms) == 1 else f"(and {' '.join(terms)})"
+
+    @staticmethod
+    def or_(parts):
+        terms = []
+        for part in parts:
+            if part is True:
+                return True
+            if part is not False:
+                terms.append(part)
+        if not terms:
+            return False
+        return terms[0] if len(terms) == 1 else f"(or {' '.join(terms)})"
+
+    @staticmethod
+    def not_(a):
+        return (not a) if isinstance(a, bool) else f"(not {a})"
+
+
+class _Block:
+    """Holes of one action block: a length and max_len action indices."""
+
+    def __init__(self, text: _Text, name: str, min_len: int, max_len: int, num_actions: int) -> None:
+        self.text = text
+        self.max_len = max_len
+        self.min_len = min_len
+        self.length = text.declare(f"{name}_len", "Int")
+        self.acts = [text.declare(f"{name}_a{j}", "Int") for j in range(max_len)]
+        text.require(f"(and (<= {min_len} {self.length}) (<= {self.length} {max_len}))")
+        for act in self.acts:
+            text.require(f"(and (<= 0 {act}) (< {act} {num_actions}))")
+        self.is_len = [f"(= {self.length} {j})" for j in range(max_len + 1)]
+
+    def runs(self, demo: Demo, v: int):
+        """(j, guard) for every length j this block can have when it starts at v."""
+        n = len(demo.actions)
+        top = min(self.max_len, n - v)
+        match: list[str] = []
+        for j in range(top + 1):
+            if j >= self.min_len:
+                yield j, self.text.and_(self.is_len[j], *match)
+            if j < top:
+                match.append(f"(= {self.acts[j]} {demo.actions[v + j]})")
+
+    def step(self, reach: list, demo: Demo) -> list:
+        into: list[list] = [[] for _ in reach]
+        for v, r in enumerate(reach):
+            if r is False:
+                continue
+            for j, guard in self.runs(demo, v):
+                into[v + j].append(self.text.and_(r, guard))
+        return [self.text.define(self.text.or_(parts)) for parts in into]
+
+    def value(self, model: z3.ModelRef) -> tuple[int, ...]:
+        length = model.eval(z3.Int(self.length), model_completion=True).as_long()
+        return tuple(model.eval(z3.Int(a), model_completion=True).as_long() for a in self.acts[:length])
+
+
+class _Percept:
+    """A perception index hole; `holds(row)` is its value on one concrete perception vector."""
+
+    def __init__(self, text: _Text, name: str, num_perceptions: int) -> None:
+        self.text = text
+        self.index = text.declare(f"{name}_p", "Int")
+        text.require(f"(and (<= 0 {self.index}) (< {self.index} {num_perceptions}))")
+        self._cache: dict[tuple[bool, ...], object] = {}
+
+    def holds(self, row: tuple[bool, ...]):
+        if row not in self._cache:
+            true_at = [f"(= {self.index} {k})" for k, value in enumerate(row) if value]
+            self._cache[row] = self.text.define(self.text.or_(true_at))
+        return self._cache[row]
+
+
+class _Encoder:
+    def __init__(self, query: Query) -> None:
+        self.query = query
+        self.text = _Text()
+        self.holes: list = []
+        a, p, text = query.num_actions, query.num_perceptions, self.text
+        for s, slot in enumerate(query.sketch.slots):
+            name = f"s{s}"
+            if isinstance(slot, Actions):
+                self.holes.append(_Block(text, name, 0, slot.max_len, a))
+            elif isinstance(slot, IfSlot):
+                then = _Block(text, f"{name}_then", 0, slot.branch_max, a)
+                orelse = _Block(text, f"{name}_else", 0, slot.branch_max, a)
+                text.require(f"(>= (+ {then.length} {orelse.length}) 1)")
+                self.holes.append((_Percept(text, name, p), then, orelse))
+            else:
+                negated = text.declare(f"{name}_neg", "Bool")
+                body = _Block(text, f"{name}_body", 1, slot.body_max, a)
+                self.holes.append((_Percept(text, name, p), negated, body))
+        for demo in query.demos:
+            self.encode_demo(demo)
+
+    def smt2(self) -> str:
+        return "\n".join(self.text.lines)
+
+    def encode_demo(self, demo: Demo) -> None:
+        n = len(demo.actions)
+        reach: list = [True] + [False] * n
+        for slot, hole in zip(self.query.sketch.slots, self.holes, strict=True):
+            if isinstance(slot, Actions):
+                reach = hole.step(reach, demo)
+            elif isinstance(slot, IfSlot):
+                reach = self.if_else(hole, reach, demo)
+            else:
+                reach = self.loop(hole, reach, demo, self.query.max_iterations)
+        # The run ends exactly where the demonstration ends.
+        self.text.require(reach[n])
+
+    def if_else(self, hole, reach: list, demo: Demo) -> list:
+        percept, then, orelse = hole
+        t = self.text
+        holds = [percept.holds(row) for row in demo.perceptions]
+        a = then.step([t.and_(r, h) for r, h in zip(reach, holds, strict=True)], demo)
+        b = orelse.step([t.and_(r, t.not_(h)) for r, h in zip(reach, holds, strict=True)], demo)
+        return [t.define(t.or_([x, y])) for x, y in zip(a, b, strict=True)]
+
+    def loop(self, hole, reach: list, demo: Demo, bound: int | None) -> list:
+        percept, negated, body = hole
+        t = self.text
+        conds = []
+        for row in demo.perceptions:
+            h = percept.holds(row)
+            # h is False (no perception true in this row): the condition is just the negation flag.
+            conds.append(negated if h is False else t.define(f"(xor {h} {negated})"))
+        size = len(reach)
+        exits: list[list] = [[] for _ in range(size)]
+
+        def iterate(visit: list, v: int, target: list[list]) -> None:
+            go = t.and_(visit[v], conds[v])
+            if go is False:
+                return
+            for j, guard in body.runs(demo, v):
+                target[v + j].append(t.and_(go, guard))
+
+        if bound is None:
+            visit = list(reach)
+            incoming: list[list] = [[] for _ in range(size)]
+            for v in range(size):
+                visit[v] = t.define(t.or_([reach[v], *incoming[v]]))
+                exits[v].append(t.and_(visit[v], t.not_(conds[v])))
+                iterate(visit, v, incoming)
+            return [t.define(t.or_(parts)) for parts in exits]
+        visit = list(reach)
+        for _ in range(bound):
+            following: list[list] = [[] for _ in range(size)]
+            for v in range(size):
+                exits[v].append(t.and_(visit[v], t.not_(conds[v])))
+                iterate(visit, v, following)
+            visit = [t.define(t.or_(parts)) for parts in following]
+        # The silent exit after `bound` iterations, whatever the condition says.
+        return [t.define(t.or_([*parts, x])) for parts, x in zip(exits, visit, strict=True)]
+
+    def filled(self, model: z3.ModelRef) -> FilledSketch:
+        fills: list[Fill] = []
+        for slot, hole in zip(self.query.sketch.slots, self.holes, strict=True):
+            if isinstance(slot, Actions):
+                fills.append(BlockFill(hole.value(model)))
+            elif isinstance(slot, IfSlot):
+                percept, then, orelse = hole
+                index = model.eval(z3.Int(percept.index), model_completion=True).as_long()
+                fills.append(IfFill(index, then.value(model), orelse.value(model)))
+            else:
+                assert isinstance(slot, WhileSlot)
+                percept, negated, body = hole
+                index = model.eval(z3.Int(percept.index), model_completion=True).as_long()
+                neg = z3.is_true(model.eval(z3.Bool(negated), model_completion=True))
+                fills.append(WhileFill(index, neg, body.value(model)))
+        return FilledSketch(self.query.sketch, tuple(fills))
+
+
+def _solver() -> z3.Solver:
+    """A one-shot solver with z3's preprocessing: `z3.Solver()` is incremental and skips it, which is
+    about 10x slower on these queries (benchmarks/solver.py)."""
+    return z3.Then("simplify", "propagate-values", "solve-eqs", "elim-uncnstr", "smt").solver()
+
+
+class Z3Backend:
+    """In-process z3: no worker processes, the timeout is z3's own."""
+
+    name = "z3"
+
+    def solve(self, query: Query, timeout_s: float) -> Outcome:
+        start = time.perf_counter()
+        try:
+            encoder = _Encoder(query)
+            solver = _solver()
+            solver.set("timeout", max(1, int(timeout_s * 1000)))
+            solver.from_string(encoder.smt2())
+            answer = solver.check()
+            if answer == z3.sat:
+                filled = encoder.filled(solver.model())
+                return Outcome("sat", filled, time.perf_counter() - start)
+            if answer == z3.unsat:
+                return Outcome("unsat", None, time.perf_counter() - start)
+            reason = solver.reason_unknown()
+            status = "timeout" if reason in ("timeout", "canceled") else "error"
+            return Outcome(status, None, time.perf_counter() - start, f"z3: {reason}")
+        except z3.Z3Exception as error:
+            return Outcome("error", None, time.perf_counter() - start, f"z3: {error}")
+
+    def describe(self) -> dict:
+        return {"backend": "z3", "z3": z3.get_version_string(), "in_process": True}
+
+    def close(self) -> None:
+        pass
