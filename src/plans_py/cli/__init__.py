@@ -8,6 +8,7 @@ import click
 from plans_py import __version__
 from plans_py.cli.common import run_cli
 from plans_py.cli.generate import generate
+from plans_py.cli.generate_vizdoom import vizdoom, vizdoom_ifelse
 from plans_py.cli.show import show
 
 
@@ -25,6 +26,8 @@ def cli() -> None:
 
 
 cli.add_command(generate)
+generate.add_command(vizdoom)
+generate.add_command(vizdoom_ifelse)
 cli.add_command(show)
 
 

@@ -56,6 +56,9 @@ def show(dataset_dir: Path, program_id: str, demo_index: int, unseen: bool, out:
 
         frames = [env.render_observation(state) for state in states]
         labels = demo_labels(names)
+        describe = getattr(env, "perception_label", None)  # environments whose frames need their percepts spelled out
+        if describe is not None:
+            labels = [f"{label}\n{describe(vector)}" for label, vector in zip(labels, perceptions, strict=True)]
         out.parent.mkdir(parents=True, exist_ok=True)
         if out.suffix.lower() == ".gif":
             save_gif(out, frames, labels)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from PIL import Image
 
-from plans_py.dsl.vocab import KAREL, Vocabulary
+from plans_py.dsl.vocab import KAREL, VIZDOOM, Vocabulary
 from plans_py.envs.protocol import Environment
 
 
@@ -28,7 +28,35 @@ class KarelEnvironment:
         return render_text(from_tensor(observation))
 
 
-ENVIRONMENTS: dict[str, Environment] = {"karel": KarelEnvironment()}
+@dataclass(frozen=True)
+class VizdoomEnvironment:
+    """ViZDoom: observations are 80x80 RGB frames (uint8, or int16 in the published files)."""
+
+    name: str = "vizdoom"
+    vocab: Vocabulary = VIZDOOM
+    scale: int = 2  # rendered frames are enlarged so that the labels under them fit
+
+    def render_observation(self, observation: np.ndarray) -> Image.Image:
+        frame = np.clip(np.asarray(observation), 0, 255).astype(np.uint8)
+        if frame.ndim != 3 or frame.shape[-1] != 3:
+            raise ValueError(f"a ViZDoom observation is an [H, W, 3] RGB frame, got shape {list(frame.shape)}")
+        image = Image.fromarray(frame, "RGB")
+        return image.resize((image.width * self.scale, image.height * self.scale), Image.NEAREST)
+
+    def describe_observation(self, observation: np.ndarray) -> str:
+        frame = np.asarray(observation)
+        mean = ", ".join(f"{v:.0f}" for v in frame.reshape(-1, frame.shape[-1]).mean(axis=0))
+        return f"{frame.shape[0]}x{frame.shape[1]} RGB frame (mean colour {mean}); use --out to see it"
+
+    def perception_label(self, vector) -> str:
+        """Which monsters are visible / in the crosshair, e.g. 'see D H R' and 'aim H'."""
+        short = ("D", "H", "R")
+        there = " ".join(s for s, v in zip(short, vector[:3], strict=True) if v) or "-"
+        target = " ".join(s for s, v in zip(short, vector[3:], strict=True) if v) or "-"
+        return f"see {there}\naim {target}"
+
+
+ENVIRONMENTS: dict[str, Environment] = {"karel": KarelEnvironment(), "vizdoom": VizdoomEnvironment()}
 
 
 def environment(name: str) -> Environment:
@@ -38,4 +66,4 @@ def environment(name: str) -> Environment:
         raise ValueError(f"unknown environment {name!r}; expected one of: {', '.join(ENVIRONMENTS)}") from None
 
 
-__all__ = ["ENVIRONMENTS", "Environment", "KarelEnvironment", "environment"]
+__all__ = ["ENVIRONMENTS", "Environment", "KarelEnvironment", "VizdoomEnvironment", "environment"]

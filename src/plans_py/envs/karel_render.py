@@ -51,9 +51,13 @@ def render_state(state: KarelState, cell: int = CELL) -> Image.Image:
 
 
 def _labelled(frame: Image.Image, label: str) -> Image.Image:
-    out = Image.new("RGB", (frame.width, frame.height + LABEL_HEIGHT), (255, 255, 255))
+    """The frame with `label` underneath (one line per '\\n'-separated part)."""
+    lines = label.split("\n")
+    out = Image.new("RGB", (frame.width, frame.height + LABEL_HEIGHT * len(lines)), (255, 255, 255))
     out.paste(frame, (0, 0))
-    ImageDraw.Draw(out).text((2, frame.height + 1), label, fill=TEXT)
+    draw = ImageDraw.Draw(out)
+    for i, line in enumerate(lines):
+        draw.text((2, frame.height + 1 + LABEL_HEIGHT * i), line, fill=TEXT)
     return out
 
 

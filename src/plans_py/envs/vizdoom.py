@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from plans_py.dsl.vocab import VIZDOOM
-from plans_py.envs.vizdoom_map import MAX_PER_CLASS, SPAWN_SCRIPTS, PLAYER_SCRIPT, map_path
+from plans_py.envs.vizdoom_map import MAX_PER_CLASS, PLAYER_SCRIPT, SPAWN_SCRIPTS, map_path
 
 # -- the room and the initial-state sampler (benchmark.md 5.5) ----------------------------------------
 
@@ -36,6 +36,7 @@ Y_RANGE = (64, 480)
 COUNT_RANGE = (4, 6)  # randint(4, 6): 4 or 5 objects per class
 POSITION_KEYS = ("player_pos", "demon_pos", "hellknight_pos", "revenant_pos", "ammo_pos")
 MONSTERS = ("Demon", "HellKnight", "Revenant")  # perception order (benchmark.md 5.8)
+SPAWNED_CLASSES = ("Demon", "HellKnight", "Revenant", "MyAmmo")  # requested: init groups 1..4
 ENGINE_SEED = 0  # set before every episode: see the module docstring
 
 
@@ -162,7 +163,8 @@ def downsize(screen: np.ndarray) -> np.ndarray:
     """
     if screen.shape != (SCREEN_HEIGHT, SCREEN_WIDTH, 3):
         raise ValueError(f"expected a {SCREEN_HEIGHT}x{SCREEN_WIDTH} RGB screen, got shape {screen.shape}")
-    pairs = screen.astype(np.int32).reshape(SCREEN_HEIGHT, FRAME_SIZE, 2, 3).sum(axis=2)  # [120, 80, 3]
+    wide = screen.astype(np.int32)
+    pairs = wide[:, 0::2] + wide[:, 1::2]  # [120, 80, 3]
     triples = pairs.reshape(FRAME_SIZE // 2, 3, FRAME_SIZE, 3)
     total = np.empty((FRAME_SIZE // 2, 2, FRAME_SIZE, 3), dtype=np.int32)
     total[:, 0] = 2 * triples[:, 0] + triples[:, 1]
@@ -208,6 +210,10 @@ class Observation:
     perceptions: tuple[bool, ...]
     labels: tuple[Label, ...]
     screen: np.ndarray  # [120, 160, 3] uint8, before downsizing
+    objects: tuple[str, ...] = ()  # names of all actors in the level (first frame only)
+
+    def count(self, name: str) -> int:
+        return sum(1 for obj in self.objects if obj == name)
 
 
 # -- the engine -----------------------------------------------------------------------------------------
@@ -268,6 +274,7 @@ class DoomGame:
         game.set_window_visible(False)
         game.set_sound_enabled(False)
         game.set_labels_buffer_enabled(True)
+        game.set_objects_info_enabled(True)  # every actor of the level, to count successful spawns
         game.set_episode_start_time(14)
         game.set_episode_timeout(1000)
         game.set_living_reward(0)
@@ -297,13 +304,13 @@ class DoomGame:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def reset(self, init: DoomInit) -> Observation:
+    def reset(self, init: DoomInit, capture: bool = True) -> Observation | None:
         self.game.set_seed(ENGINE_SEED)
         self.game.new_episode()
         for command in init.console_commands():
             self.game.send_game_command(command)
         self.game.make_action(self._idle, 1)  # the NONE tic that runs the scripts
-        return self.observe()
+        return self.observe(with_objects=True) if capture else None
 
     def selected_weapon(self) -> int:
         return int(self.game.get_game_variable(self._vzd.GameVariable.SELECTED_WEAPON))
@@ -318,7 +325,7 @@ class DoomGame:
             observation = self.observe()
         return observation
 
-    def observe(self) -> Observation:
+    def observe(self, with_objects: bool = False) -> Observation:
         state = self.game.get_state()
         if state is None:
             raise RuntimeError("the ViZDoom episode ended unexpectedly (episode_timeout reached?)")
@@ -327,7 +334,8 @@ class DoomGame:
             Label(label.object_name, int(label.x), int(label.y), int(label.width), int(label.height))
             for label in state.labels
         )
-        return Observation(downsize(screen), perceive(labels), labels, screen)
+        objects = tuple(obj.name for obj in state.objects) if with_objects else ()
+        return Observation(downsize(screen), perceive(labels), labels, screen, objects)
 
 
 @dataclass(frozen=True)
@@ -338,6 +346,7 @@ class Rollout:
     actions: tuple[int, ...]
     frames: np.ndarray  # [T, 80, 80, 3] uint8
     perceptions: np.ndarray  # [T, 6] bool
+    spawned: tuple[int, ...] = ()  # actors that exist after the spawn tic, in SPAWNED_CLASSES order
 
     @property
     def num_states(self) -> int:
@@ -352,6 +361,7 @@ def rollout(game: DoomGame, init: DoomInit, actions: Sequence[int]) -> Rollout:
         init, tuple(int(a) for a in actions),
         np.stack([o.frame for o in observations]),
         np.array([o.perceptions for o in observations], dtype=bool),
+        tuple(observations[0].count(name) for name in SPAWNED_CLASSES),
     )
 
 
@@ -369,13 +379,15 @@ class DoomWorld:
         self.frames: list[np.ndarray] = []
         self.perceptions: list[tuple[bool, ...]] = []
         self.game: DoomGame | None = None
+        self.spawned: tuple[int, ...] = ()
 
     def start(self, game: DoomGame) -> None:
         self.game = game
-        first = game.reset(self.init)
-        if not self.frames:
+        first = game.reset(self.init, capture=not self.frames)
+        if first is not None:
             self.frames.append(first.frame)
             self.perceptions.append(first.perceptions)
+            self.spawned = tuple(first.count(name) for name in SPAWNED_CLASSES)
         for action in self.actions:
             game.step(action, capture=False)
 
@@ -396,5 +408,6 @@ class DoomWorld:
 
     def to_rollout(self) -> Rollout:
         return Rollout(
-            self.init, tuple(self.actions), np.stack(self.frames), np.array(self.perceptions, dtype=bool)
+            self.init, tuple(self.actions), np.stack(self.frames), np.array(self.perceptions, dtype=bool),
+            self.spawned,
         )

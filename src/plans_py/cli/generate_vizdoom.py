@@ -1,0 +1,87 @@
+"""`plans generate vizdoom` and `plans generate vizdoom-ifelse`: the ViZDoom datasets (benchmark.md 5.11)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import click
+
+from plans_py.cli.common import Progress
+from plans_py.data.defaults import VizdoomDatasetConfig
+
+
+def _read_config(path: Path | None) -> dict:
+    """The [dataset] table of a TOML config (configs/vizdoom-*.toml), or nothing."""
+    if path is None:
+        return {}
+    import tomllib
+
+    try:
+        table = tomllib.loads(path.read_text()).get("dataset", {})
+    except tomllib.TOMLDecodeError as error:
+        raise ValueError(f"{path}: not valid TOML ({error})") from None
+    allowed = {"num_train", "num_test", "num_val", "seed", "max_demo_length", "min_demo_length",
+               "max_program_length", "num_demo_per_program", "num_test_demo_per_program", "env", "variant", "num_k"}
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise ValueError(
+            f"{path}: [dataset] has unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}"
+        )
+    return table
+
+
+def _command(variant: str, name: str, summary: str):
+    base = VizdoomDatasetConfig.for_variant(variant)
+
+    @click.command(name, help=summary)
+    @click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path))
+    @click.option("--config", "config_path", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+                  help="A TOML file whose [dataset] table sets the options below (flags override it).")
+    @click.option("--num-train", type=click.IntRange(0), help=f"Training programs [default: {base.num_train}].")
+    @click.option("--num-test", type=click.IntRange(0), help=f"Test programs [default: {base.num_test}].")
+    @click.option("--num-val", type=click.IntRange(0), help=f"Validation programs [default: {base.num_val}].")
+    @click.option("--seed", type=int, help=f"Seed of all random streams [default: {base.seed}].")
+    @click.option("--max-demo-length", type=click.IntRange(2),
+                  help=f"Longest demonstration, in frames [default: {base.max_demo_length}].")
+    @click.option("--workers", type=click.IntRange(1), default=1, show_default=True,
+                  help="Worker processes, one engine each; the dataset is the same for any number.")
+    def command(out_dir: Path, config_path: Path | None, workers: int, **flags) -> None:
+        from plans_py.data.vizdoom_dataset import generate_dataset
+
+        table = _read_config(config_path)
+        expected_env = "vizdoom" if variant == "main" else "vizdoom-ifelse"
+        if table.get("env", expected_env) != expected_env:
+            raise ValueError(f"{config_path}: [dataset] env is {table['env']!r}; this command makes {expected_env!r}")
+        values = {k: v for k, v in table.items() if k not in ("env", "variant", "num_k")}
+        values.update({k: v for k, v in flags.items() if v is not None})
+        config = VizdoomDatasetConfig.for_variant(variant, **values)
+        start = time.perf_counter()
+        bar = Progress(config.num_total, f"generate {name}")
+        try:
+            path = generate_dataset(out_dir, config, workers=workers, progress=bar)
+        finally:
+            bar.close()
+        elapsed = time.perf_counter() - start
+        size = sum(f.stat().st_size for f in out_dir.iterdir() if f.is_file())
+        click.echo(f"{path}: {config.num_total} programs, {size / 1e6:.1f} MB on disk, {elapsed:.1f} s "
+                   f"(statistics in {out_dir / 'stats.json'})")
+
+    return command
+
+
+vizdoom = _command(
+    "main", "vizdoom",
+    """The demo2program ViZDoom dataset: programs of 1-2 statements with 40 seen and 10 unseen
+    demonstrations (80x80 RGB frames, actions, six perceptions) in a room with friendly, immobile
+    monsters. Needs the vizdoom engine (pip install vizdoom==1.3.2); runs headless.
+
+    Resumable: re-run the same command after an interruption to continue. Splits are id.txt blocks
+    train/test/val; no (program, initial states) pair is in two splits.""",
+)
+
+vizdoom_ifelse = _command(
+    "ifelse", "vizdoom-ifelse",
+    """The demo2program ViZDoom if-else dataset: one IFELSE statement per program, every
+    demonstration exactly one action (weapon selection included). Otherwise as `plans generate vizdoom`.""",
+)
