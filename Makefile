@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-slow lint demo reproduce benchmarks clean
+.PHONY: install test test-slow lint demo reproduce benchmarks vizdoom-map clean
 
 $(STAMP): pyproject.toml scripts/install.sh
 	scripts/install.sh $(VENV)
@@ -26,6 +26,11 @@ demo: $(STAMP)
 
 benchmarks: $(STAMP)
 	$(PY) benchmarks/generate.py
+
+# The ViZDoom room (a WAD written by src/plans_py/envs/vizdoom_map.py, no external tool). It is also
+# built automatically on first use, into $$PLANS_CACHE or ~/.cache/plans-py.
+vizdoom-map: $(STAMP)
+	$(PY) -m plans_py.envs.vizdoom_map
 
 clean:
 	rm -rf runs .pytest_cache

@@ -23,6 +23,7 @@ from __future__ import annotations
 import concurrent.futures
 import hashlib
 import json
+import multiprocessing
 import shutil
 from collections import Counter
 from collections.abc import Callable, Sequence
@@ -245,7 +246,10 @@ def _make_shards(partial: Path, config: VizdoomDatasetConfig, shards: list[int],
             if progress:
                 progress(min(done, config.num_total))
         return
-    with concurrent.futures.ProcessPoolExecutor(workers) as pool:
+    # Fresh ('spawn') worker processes: a forked worker would inherit this process's engine handle
+    # and drive the same engine as its siblings.
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
         futures = [pool.submit(make_shard, config, shard, partial / shard_name(shard)) for shard in shards]
         for future in concurrent.futures.as_completed(futures):
             future.result()

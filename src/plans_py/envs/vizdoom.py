@@ -20,6 +20,7 @@ The engine is imported lazily: everything but `DoomWorld` works without it.
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -261,8 +262,8 @@ class DoomGame:
         game.set_doom_game_path(os.path.join(os.path.dirname(vzd.__file__), "freedoom2.wad"))
         game.set_doom_map("map01")
         # The engine writes its ini file; keep it out of the user's working directory.
-        self._config_dir = tempfile.TemporaryDirectory(prefix="plans-vizdoom-")
-        game.set_doom_config_path(os.path.join(self._config_dir.name, "_vizdoom.ini"))
+        self._config_dir = tempfile.mkdtemp(prefix="plans-vizdoom-")
+        game.set_doom_config_path(os.path.join(self._config_dir, "_vizdoom.ini"))
         game.set_screen_resolution(vzd.ScreenResolution.RES_160X120)
         game.set_screen_format(vzd.ScreenFormat.RGB24)
         game.set_render_hud(True)
@@ -285,7 +286,7 @@ class DoomGame:
         try:
             game.init()
         except Exception as error:
-            self._config_dir.cleanup()
+            shutil.rmtree(self._config_dir, ignore_errors=True)
             raise EngineUnavailable(f"the ViZDoom engine did not start: {error}") from None
         self.game = game
         self._idle = [0] * len(BUTTONS)
@@ -295,8 +296,8 @@ class DoomGame:
         }
 
     def close(self) -> None:
-        self.game.close()
-        self._config_dir.cleanup()
+        self.game.close()  # the engine writes its ini file here, so remove the directory afterwards
+        shutil.rmtree(self._config_dir, ignore_errors=True)
 
     def __enter__(self) -> DoomGame:
         return self
