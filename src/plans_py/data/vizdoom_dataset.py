@@ -36,7 +36,7 @@ import numpy as np
 from plans_py.data.dataset import DATA_FILE, ID_FILE
 from plans_py.data.defaults import VizdoomDatasetConfig
 from plans_py.data.vizdoom_generator import GeneratedProgram, generate
-from plans_py.dsl.ast import If, IfElse, Repeat, While, iter_statements
+from plans_py.dsl.ast import iter_statements
 from plans_py.dsl.syntax import parse, to_ids
 from plans_py.dsl.vocab import VIZDOOM
 from plans_py.envs.vizdoom import FRAME_SIZE, POSITION_KEYS, SPAWNED_CLASSES, Rollout
@@ -111,6 +111,7 @@ def write_shard(path: Path, programs: Sequence[GeneratedProgram]) -> None:
             "code": p.code,
             "key": program_key(p),
             "attempts": p.attempts,
+            "statements": list(p.statements),
             # objects asked for vs. present after the spawn tic, summed over the 50 demos (SPAWNED_CLASSES order)
             "requested": np.sum([[len(g) for g in d.init.groups()[1:]] for d in p.seen + p.unseen], axis=0).tolist(),
             "spawned": np.sum([d.spawned for d in p.seen + p.unseen], axis=0).tolist(),
@@ -340,6 +341,7 @@ class _Stats:
         self.top_level: Counter = Counter()
         self.statements: Counter = Counter()
         self.kinds: Counter = Counter()
+        self.padded: Counter = Counter()
         self.seen_lengths: Counter = Counter()
         self.unseen_lengths: Counter = Counter()
         self.percept_true = np.zeros(VIZDOOM.num_perceptions)
@@ -361,11 +363,10 @@ class _Stats:
         code = facts["code"]
         program = parse(code, VIZDOOM)
         self.tokens[len(code.split())] += 1
-        self.top_level[len(program.body)] += 1
+        self.top_level[len(facts["statements"])] += 1
         self.statements[len(list(iter_statements(program.body)))] += 1
-        for stmt in program.body:
-            kind = {While: "while", Repeat: "repeat", If: "if", IfElse: "ifelse"}.get(type(stmt), "action")
-            self.kinds[kind] += 1
+        self.kinds.update(facts["statements"])
+        self.padded[int(group["s_h"].shape[1])] += 1
         for prefix, lengths in (("", self.seen_lengths), ("test_", self.unseen_lengths)):
             demo_lengths = group[f"{prefix}s_h_len"][()]
             perceptions = group[f"{prefix}p_v_h"][()]
@@ -392,9 +393,12 @@ class _Stats:
             "variant": self.config.variant,
             "acceptance_rate": programs / self.attempts if self.attempts else None,
             "program_tokens": {"mean": _mean(self.tokens), "histogram": _histogram(self.tokens)},
+            # Statements as sampled: an 'action' statement holds 1-3 actions.
             "top_level_statements": _histogram(self.top_level),
-            "statements_per_program": {"mean": _mean(self.statements), "histogram": _histogram(self.statements)},
             "top_level_statement_kinds": dict(sorted(self.kinds.items())),
+            # Every statement node of the program, actions inside bodies included.
+            "statements_per_program": {"mean": _mean(self.statements), "histogram": _histogram(self.statements)},
+            "padded_demo_states": {"mean": _mean(self.padded), "histogram": _histogram(self.padded)},
             "seen_demo_states": {"mean": _mean(self.seen_lengths), "histogram": _histogram(self.seen_lengths),
                                  "demos": seen_total},
             "unseen_demo_states": {"mean": _mean(self.unseen_lengths), "histogram": _histogram(self.unseen_lengths)},

@@ -35,6 +35,7 @@ class GeneratedProgram:
     seen: tuple[Rollout, ...]
     unseen: tuple[Rollout, ...]
     attempts: int  # attempts spent on this program, itself included
+    statements: tuple[str, ...]  # sampled top-level statements: 'action' (1-3 actions), 'if', 'while', ...
 
     @property
     def num_tokens(self) -> int:
@@ -53,7 +54,7 @@ def _run(program: Program, world: DoomWorld, game: DoomGame, max_actions: int) -
 
 def attempt(
     game: DoomGame, config: VizdoomDatasetConfig, states: np.random.RandomState, sampler: StatementSampler
-) -> tuple[Program, list[DoomWorld], list[DoomWorld]] | None:
+) -> tuple[Program, list[DoomWorld], list[DoomWorld], tuple[str, ...]] | None:
     """One generation attempt; the demonstrations of an accepted program, or None."""
     inits = [sample_init(states) for _ in range(config.num_worlds)]
     seen = [DoomWorld(init) for init in inits[: config.num_demo_per_program]]
@@ -62,10 +63,12 @@ def attempt(
     for world in seen:
         world.start(game)
     body: list = []
+    kinds: list[str] = []
     for _ in range(sampler.num_statements()):
         current = np.array([world.perceptions[-1] for world in seen], dtype=bool)
         statement = sampler.statement(current)
         statements = statement if isinstance(statement, tuple) else (statement,)
+        kinds.append("action" if isinstance(statement, tuple) else type(statement).__name__.lower())
         body.extend(statements)
         step = Program(tuple(statements))
         for world in seen:
@@ -80,7 +83,7 @@ def attempt(
     for world in seen + unseen:
         if not config.min_demo_length <= len(world.actions) + 1 <= config.max_demo_length:
             return None
-    return program, seen, unseen
+    return program, seen, unseen, tuple(kinds)
 
 
 def generate(
@@ -95,10 +98,10 @@ def generate(
         result = attempt(game, config, states, sampler)
         if result is None:
             continue
-        program, seen, unseen = result
+        program, seen, unseen, kinds = result
         yield GeneratedProgram(
             to_string(program), program,
-            tuple(w.to_rollout() for w in seen), tuple(w.to_rollout() for w in unseen), attempts,
+            tuple(w.to_rollout() for w in seen), tuple(w.to_rollout() for w in unseen), attempts, kinds,
         )
         made, attempts = made + 1, 0
 
