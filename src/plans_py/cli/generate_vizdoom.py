@@ -48,6 +48,7 @@ def _command(variant: str, name: str, summary: str):
                   help="Worker processes, one engine each; the dataset is the same for any number.")
     def command(out_dir: Path, config_path: Path | None, workers: int, **flags) -> None:
         from plans_py.data.vizdoom_dataset import generate_dataset
+        from plans_py.envs.vizdoom import EngineUnavailable
 
         table = _read_config(config_path)
         expected_env = "vizdoom" if variant == "main" else "vizdoom-ifelse"
@@ -60,6 +61,8 @@ def _command(variant: str, name: str, summary: str):
         bar = Progress(config.num_total, f"generate {name}")
         try:
             path = generate_dataset(out_dir, config, workers=workers, progress=bar)
+        except EngineUnavailable as error:
+            raise click.ClickException(str(error)) from None
         finally:
             bar.close()
         elapsed = time.perf_counter() - start
