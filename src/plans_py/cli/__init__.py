@@ -10,6 +10,7 @@ from plans_py.cli.common import run_cli
 from plans_py.cli.compare import compare
 from plans_py.cli.evaluate import evaluate
 from plans_py.cli.generate import generate
+from plans_py.cli.generate_vizdoom import vizdoom, vizdoom_ifelse
 from plans_py.cli.infer import infer
 from plans_py.cli.show import show
 from plans_py.cli.solve import solve
@@ -32,6 +33,8 @@ def cli() -> None:
     """
 
 
+generate.add_command(vizdoom)
+generate.add_command(vizdoom_ifelse)
 for command in (generate, show, infer, solve, evaluate, compare):
     cli.add_command(command)
 
