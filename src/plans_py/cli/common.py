@@ -42,3 +42,21 @@ class Progress:
 
     def close(self) -> None:
         self.bar.close()
+
+
+def read_config_table(path, table: str, allowed: set[str]) -> dict:
+    """One table of a TOML config (configs/*.toml), or {} without a path; unknown keys are errors."""
+    if path is None:
+        return {}
+    import tomllib
+
+    try:
+        values = tomllib.loads(path.read_text()).get(table, {})
+    except tomllib.TOMLDecodeError as error:
+        raise ValueError(f"{path}: not valid TOML ({error})") from None
+    unknown = sorted(set(values) - allowed)
+    if unknown:
+        raise ValueError(
+            f"{path}: [{table}] has unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}"
+        )
+    return values

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from plans_py.cli.common import Progress
+from plans_py.cli.common import Progress, read_config_table
 from plans_py.data.defaults import KarelDatasetConfig
 
 DEFAULTS = KarelDatasetConfig()
@@ -24,16 +24,18 @@ def generate() -> None:
 
 @generate.command("karel")
 @click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path))
-@click.option("--num-train", type=click.IntRange(0), default=DEFAULTS.num_train, show_default=True)
-@click.option("--num-test", type=click.IntRange(0), default=DEFAULTS.num_test, show_default=True)
-@click.option("--num-val", type=click.IntRange(0), default=DEFAULTS.num_val, show_default=True)
-@click.option("--seed", type=int, default=DEFAULTS.seed, show_default=True)
+@click.option("--config", "config_path", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              help="A TOML file whose [dataset] table sets the sizes and seed (flags override it).")
+@click.option("--num-train", type=click.IntRange(0), help=f"Training programs [default: {DEFAULTS.num_train}].")
+@click.option("--num-test", type=click.IntRange(0), help=f"Test programs [default: {DEFAULTS.num_test}].")
+@click.option("--num-val", type=click.IntRange(0), help=f"Validation programs [default: {DEFAULTS.num_val}].")
+@click.option("--seed", type=int, help=f"Seed of the three random streams [default: {DEFAULTS.seed}].")
 @click.option(
     "--workers", type=click.IntRange(1), default=1, show_default=True,
     help="1 is bit-exact with demo2program's generator; more runs independent per-shard random "
     "streams in parallel (valid, but not identical to the original dataset).",
 )
-def karel(out_dir: Path, num_train: int, num_test: int, num_val: int, seed: int, workers: int) -> None:
+def karel(out_dir: Path, config_path: Path | None, workers: int, **flags) -> None:
     """The demo2program Karel dataset, bit-exact with the original generator (seed 123 by default).
 
     Each program has 10 seen and 5 unseen demonstrations with their states (8x8x16 booleans), actions
@@ -41,7 +43,12 @@ def karel(out_dir: Path, num_train: int, num_test: int, num_val: int, seed: int,
     """
     from plans_py.data.karel_dataset import generate_dataset
 
-    config = KarelDatasetConfig(num_train=num_train, num_test=num_test, num_val=num_val, seed=seed)
+    table = read_config_table(config_path, "dataset", {"env", "num_train", "num_test", "num_val", "seed"})
+    if table.get("env", "karel") != "karel":
+        raise ValueError(f"{config_path}: [dataset] env is {table['env']!r}; this command makes 'karel'")
+    values = {key: value for key, value in table.items() if key != "env"}
+    values.update({key: value for key, value in flags.items() if value is not None})
+    config = KarelDatasetConfig(**values)
     start = time.perf_counter()
     bar = Progress(config.num_total, "generate karel")
     try:

@@ -7,28 +7,11 @@ from pathlib import Path
 
 import click
 
-from plans_py.cli.common import Progress
+from plans_py.cli.common import Progress, read_config_table
 from plans_py.data.defaults import VizdoomDatasetConfig
 
-
-def _read_config(path: Path | None) -> dict:
-    """The [dataset] table of a TOML config (configs/vizdoom-*.toml), or nothing."""
-    if path is None:
-        return {}
-    import tomllib
-
-    try:
-        table = tomllib.loads(path.read_text()).get("dataset", {})
-    except tomllib.TOMLDecodeError as error:
-        raise ValueError(f"{path}: not valid TOML ({error})") from None
-    allowed = {"num_train", "num_test", "num_val", "seed", "max_demo_length", "min_demo_length",
-               "max_program_length", "num_demo_per_program", "num_test_demo_per_program", "env", "variant", "num_k"}
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        raise ValueError(
-            f"{path}: [dataset] has unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}"
-        )
-    return table
+DATASET_KEYS = {"num_train", "num_test", "num_val", "seed", "max_demo_length", "min_demo_length",
+                "max_program_length", "num_demo_per_program", "num_test_demo_per_program", "env", "variant", "num_k"}
 
 
 def _command(variant: str, name: str, summary: str):
@@ -50,7 +33,7 @@ def _command(variant: str, name: str, summary: str):
         from plans_py.data.vizdoom_dataset import generate_dataset
         from plans_py.envs.vizdoom import EngineUnavailable
 
-        table = _read_config(config_path)
+        table = read_config_table(config_path, "dataset", DATASET_KEYS)
         expected_env = "vizdoom" if variant == "main" else "vizdoom-ifelse"
         if table.get("env", expected_env) != expected_env:
             raise ValueError(f"{config_path}: [dataset] env is {table['env']!r}; this command makes {expected_env!r}")

@@ -46,6 +46,10 @@ def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, spli
 
             summary = infer_specs(dataset_dir, run_dir, out, split=split, k=k, batch_size=batch_size,
                                   device=device, progress=bar)
+    from plans_py.files import write_json_atomic
+
+    # Kept beside the specs so that reports can quote it (e.g. inference time per program).
+    write_json_atomic(f"{out}.summary.json", summary)
     click.echo(", ".join(f"{key}: {value}" for key, value in summary.items()))
 
 
