@@ -9,6 +9,7 @@ from plans_py import __version__
 from plans_py.cli.common import run_cli
 from plans_py.cli.generate import generate
 from plans_py.cli.show import show
+from plans_py.cli.train import train
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -21,11 +22,13 @@ def cli() -> None:
     \b
       plans generate   benchmark datasets (demo2program layout)
       plans show       print a program and render its demonstrations
+      plans train      train the network that infers specifications from demonstrations
     """
 
 
 cli.add_command(generate)
 cli.add_command(show)
+cli.add_command(train)
 
 
 def main() -> None:

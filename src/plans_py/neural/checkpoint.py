@@ -1,0 +1,56 @@
+"""The run directory: `checkpoint.pt` (model, optimiser, step, sizes), `config.json`, `metrics.csv`.
+
+A checkpoint is written atomically (temp file + rename), so an interruption leaves either the old
+checkpoint or the new one, never half of one.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from plans_py.files import atomic_path
+from plans_py.neural.data import Shapes
+
+CHECKPOINT = "checkpoint.pt"
+CONFIG = "config.json"
+METRICS = "metrics.csv"
+FORMAT = "plans-checkpoint/1"
+
+
+class CheckpointError(ValueError):
+    """A run directory without a usable checkpoint, or one that does not fit the data or architecture."""
+
+
+def save_checkpoint(run_dir: Path, state: dict) -> Path:
+    path = Path(run_dir) / CHECKPOINT
+    with atomic_path(path) as tmp:
+        torch.save({"format": FORMAT, **state}, tmp)
+    return path
+
+
+def load_checkpoint(run_dir: Path, map_location: str | torch.device = "cpu") -> dict:
+    path = Path(run_dir) / CHECKPOINT
+    if not path.exists():
+        raise CheckpointError(f"{path}: no checkpoint; train one with `plans train DATASET_DIR --out {run_dir}`")
+    try:
+        state = torch.load(path, map_location=map_location, weights_only=False)
+    except Exception as error:  # torch raises many kinds here; all mean "not a checkpoint we can read"
+        raise CheckpointError(f"{path}: not a readable checkpoint ({type(error).__name__}: {error})") from None
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: not a plans-py checkpoint (expected format {FORMAT!r})")
+    return state
+
+
+def check_compatible(path: Path, state: dict, shapes: Shapes, arch: str | None = None) -> None:
+    """Fail with one line if the checkpoint was made for another architecture or dataset shape."""
+    if arch is not None and state["arch"] != arch:
+        raise CheckpointError(f"{path}: checkpoint is of architecture {state['arch']!r}, not {arch!r}")
+    saved = Shapes.from_dict(state["shapes"])
+    for field in ("env", "frame", "num_actions", "num_perceptions", "max_len"):
+        if getattr(saved, field) != getattr(shapes, field):
+            raise CheckpointError(
+                f"{path}: checkpoint was trained on data with {field}={getattr(saved, field)}, "
+                f"the dataset has {field}={getattr(shapes, field)}"
+            )

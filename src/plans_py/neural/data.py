@@ -1,0 +1,120 @@
+"""A dataset split held in memory as padded arrays, and the sizes the networks read off it.
+
+Reading HDF5 for every training step is slow, so a split is read once (via `data.loader`, which
+applies the end-token fix) into a few numpy arrays. Frames keep their stored dtype (Karel: bool
+grids, ViZDoom: int16 pixels) to stay small and are cast to float32 per batch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from plans_py.data.dataset import Dataset, DatasetError
+from plans_py.data.loader import IGNORE, make_example
+
+
+@dataclass(frozen=True)
+class Shapes:
+    """What a network must know about its dataset: the same code serves Karel and ViZDoom."""
+
+    env: str
+    frame: tuple[int, int, int]  # (height, width, channels) of one state as stored (channels last)
+    num_actions: int  # real actions; the end token <e> is index num_actions
+    num_perceptions: int
+    max_len: int  # states per demonstration at most (= action steps + <e>)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Shapes:
+        return cls(
+            env=str(data["env"]), frame=tuple(int(x) for x in data["frame"]), num_actions=int(data["num_actions"]),
+            num_perceptions=int(data["num_perceptions"]), max_len=int(data["max_len"]),
+        )
+
+
+@dataclass(frozen=True)
+class SplitArrays:
+    """The first k seen demonstrations of every program of one split."""
+
+    ids: tuple[str, ...]
+    states: np.ndarray  # [N, k, T, H, W, C] stored dtype, zero after each demo's end
+    lengths: np.ndarray  # [N, k] int64 number of states
+    action_targets: np.ndarray  # [N, k, T] int64: actions, <e> at n, IGNORE after
+    perception_targets: np.ndarray  # [N, k, T, P] int64 0/1, IGNORE after the last state
+    shapes: Shapes
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    @property
+    def k(self) -> int:
+        return int(self.lengths.shape[1])
+
+
+def dataset_shapes(dataset: Dataset) -> Shapes:
+    """Sizes read off the dataset's metadata and its first program (as the original trainer did)."""
+    ids = dataset.ids
+    if not ids:
+        raise DatasetError(f"{dataset.path}: the dataset holds no programs")
+    states = dataset.field(ids[0], "s_h")
+    if states.ndim != 5:
+        raise DatasetError(
+            f"{dataset.path}: group {ids[0]!r}: field 's_h' has shape {list(states.shape)}, "
+            "expected [demos, time, height, width, channels]"
+        )
+    return Shapes(
+        env=dataset.env, frame=tuple(int(x) for x in states.shape[2:]), num_actions=dataset.vocab.num_actions,
+        num_perceptions=dataset.vocab.num_perceptions, max_len=dataset.max_demo_length,
+    )
+
+
+def load_split(
+    dataset_dir: str | Path, split: str, k: int | None = None, limit: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> SplitArrays:
+    """Read `split` (its first `limit` programs, all if None) with k seen demos each (all if None)."""
+    with Dataset(dataset_dir) as dataset:
+        shapes = dataset_shapes(dataset)
+        ids = dataset.split(split)[:limit] if limit is not None else dataset.split(split)
+        if not ids:
+            raise DatasetError(f"{dataset.path}: split {split!r} is empty")
+        k = dataset.num_seen if k is None else k
+        if not 1 <= k <= dataset.num_seen:
+            raise DatasetError(f"{dataset.path}: k={k} asked for; the dataset has {dataset.num_seen} seen demos")
+        n, t, p = len(ids), shapes.max_len, shapes.num_perceptions
+        states: np.ndarray | None = None
+        lengths = np.zeros((n, k), dtype=np.int64)
+        actions = np.full((n, k, t), IGNORE, dtype=np.int64)
+        percepts = np.full((n, k, t, p), IGNORE, dtype=np.int64)
+        for i, program_id in enumerate(ids):
+            record = dataset.record(program_id)
+            if record.seen.states.shape[2:] != shapes.frame:
+                raise DatasetError(
+                    f"{dataset.path}: group {program_id!r}: field 's_h' has frames of shape "
+                    f"{list(record.seen.states.shape[2:])}, expected {list(shapes.frame)}"
+                )
+            if states is None:
+                states = np.zeros((n, k, t, *shapes.frame), dtype=record.seen.states.dtype)
+            example = make_example(record, k, t, shapes.num_actions)
+            states[i] = example.states.astype(states.dtype)
+            lengths[i] = example.lengths
+            actions[i] = example.action_targets
+            percepts[i] = example.perception_targets
+            if progress is not None:
+                progress(i + 1, n)
+    assert states is not None
+    return SplitArrays(tuple(ids), states, lengths, actions, percepts, shapes)
+
+
+def ground_truth(split: SplitArrays, program: int, demo: int) -> tuple[list[int], np.ndarray]:
+    """The true actions (without <e>) and the [n + 1, P] bool perceptions of one demo."""
+    n_states = int(split.lengths[program, demo])
+    actions = split.action_targets[program, demo, : n_states - 1].tolist()
+    percepts = split.perception_targets[program, demo, :n_states].astype(bool)
+    return actions, percepts

@@ -1,0 +1,98 @@
+"""Network inference: greedy decoding of every seen demonstration of a split into specs.h5.
+
+For each demonstration: the predicted actions up to the first <e> (dropped), the perceptions of the
+n + 1 states up to and including the one at which <e> was emitted, and the confidence (softmax
+probability of the chosen class) of every one of those tokens. A demonstration for which no <e> is
+produced within the maximum length is left out of the specs and counted in `ProgramSpec.dropped`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from plans_py.neural.checkpoint import CHECKPOINT, check_compatible, load_checkpoint
+from plans_py.neural.data import Shapes, load_split
+from plans_py.neural.metrics import exact_demos
+from plans_py.neural.model import Prediction, build_model
+from plans_py.neural.train import autocast, resolve_device, to_device
+from plans_py.provenance import provenance
+from plans_py.synth.specs import DemoSpec, ProgramSpec, SpecsWriter
+
+
+def model_from_checkpoint(state: dict, device: torch.device) -> torch.nn.Module:
+    """The trained model of a loaded checkpoint, in eval mode (batch norm on its moving averages)."""
+    model = build_model(state["arch"], Shapes.from_dict(state["shapes"]))
+    model.load_state_dict(state["model"])
+    return model.to(device).eval()
+
+
+def demo_specs(prediction: Prediction, row: int, k: int) -> tuple[list[DemoSpec], int]:
+    """The DemoSpecs of the k demos of program `row` of a batch (sequences row*k ... row*k + k - 1)."""
+    ended = prediction.num_actions.cpu().numpy()
+    actions = prediction.actions.cpu().numpy()
+    action_conf = prediction.action_conf.float().cpu().numpy()
+    percepts = prediction.perceptions.cpu().numpy()
+    percept_conf = prediction.perception_conf.float().cpu().numpy()
+    demos, dropped = [], 0
+    for j in range(k):
+        i = row * k + j
+        n = int(ended[i])
+        if n < 0:
+            dropped += 1
+            continue
+        demos.append(DemoSpec(
+            demo_index=j, actions=tuple(int(a) for a in actions[i, :n]),
+            action_conf=action_conf[i, :n].astype(np.float64), perceptions=percepts[i, : n + 1].astype(bool),
+            perception_conf=percept_conf[i, : n + 1].astype(np.float64),
+        ))
+    return demos, dropped
+
+
+def infer_specs(
+    dataset_dir: Path, run_dir: Path, out: Path, split: str = "test", k: int | None = None, batch_size: int = 32,
+    device: str = "cpu", progress: Callable[[int, int], None] | None = None,
+) -> dict:
+    """Decode the first k seen demos of every program of `split` into `out` (specs.h5); return a summary.
+
+    k defaults to the k the network was trained with (capped by what the dataset stores)."""
+    torch_device = resolve_device(device)
+    state = load_checkpoint(run_dir)
+    if k is None:
+        k = int(state["config"]["k"])
+    data = load_split(dataset_dir, split, k=k)
+    check_compatible(Path(run_dir) / CHECKPOINT, state, data.shapes)
+    model = model_from_checkpoint(state, torch_device)
+    arch = state["arch"]
+    meta = provenance("plans infer", dataset=str(dataset_dir), run=str(run_dir), split=split, k=k,
+                      checkpoint_step=int(state["step"]), arch=arch)
+    exact_demo_count = exact_program_count = dropped_total = 0
+    started = time.perf_counter()
+    with SpecsWriter(out, env=data.shapes.env, k=k, source=f"network:{arch}", num_actions=data.shapes.num_actions,
+                     num_perceptions=data.shapes.num_perceptions, provenance=meta) as writer:
+        for begin in range(0, len(data), batch_size):
+            rows = np.arange(begin, min(begin + batch_size, len(data)))
+            frames, lengths, actions, percepts = to_device(data, rows, torch_device)
+            with torch.no_grad(), autocast(torch_device):
+                prediction = model.decode(frames, lengths)
+            exact = exact_demos(prediction, lengths, actions, percepts).view(len(rows), k).cpu()
+            exact_demo_count += int(exact.sum())
+            exact_program_count += int(exact.all(dim=1).sum())
+            for r, program in enumerate(rows):
+                demos, dropped = demo_specs(prediction, r, k)
+                dropped_total += dropped
+                writer.write(ProgramSpec(data.ids[program], tuple(demos), dropped))
+            if progress is not None:
+                progress(int(rows[-1]) + 1, len(data))
+    seconds = time.perf_counter() - started
+    programs = len(data)
+    return {
+        "programs": programs, "demos": programs * k, "dropped_demos": dropped_total,
+        "exact_demo_fraction": exact_demo_count / (programs * k),
+        "exact_program_fraction": exact_program_count / programs,
+        "seconds_per_program": seconds / programs, "arch": arch, "k": k, "split": split, "out": str(out),
+    }

@@ -1,0 +1,329 @@
+"""The spec-inference networks: `plans` (the paper's seq2seq model) and `aligned` (frame-aligned classifiers).
+
+Both read N demonstrations at once (B programs x k demos packed as N = B*k sequences; demos are
+encoded and decoded independently, as in the paper) as float frames [N, T, H, W, C] with lengths [N]
+(number of states), and both give the same things:
+
+* `losses(...)`: the training loss (action loss + perception loss, perception summed over primitives
+  as in the original, spec/plans-original.md 1.4) and teacher-forced token accuracies;
+* `decode(...)`: a `Prediction` with greedy tokens and the confidence (softmax probability of the
+  chosen class) of each, for the actions, the end token <e>, and every perception of every state.
+
+`plans` (paper appendix; plans-original.md 1.2-1.4), with the original's two bugs fixed:
+per-frame CNN (3x3, stride 2, LeakyReLU(0.2) then batch norm) run on the valid frames only, so padded
+frames never enter the batch-norm statistics; a 512-unit LSTM encoder; an action decoder and a
+perception decoder, each a 512-unit LSTM with unscaled multiplicative Luong attention over the
+encoder outputs, input feeding and a linear (no tanh) attention layer, started from the encoder's
+final (h, c) the right way round and from one start token used by teacher forcing and greedy
+decoding alike. The action decoder emits one of A actions or <e>; the perception decoder emits, for
+each state, a {false, true} softmax per primitive, conditioned on the previous state's perceptions.
+
+`aligned` uses what demo2program data guarantees (one frame per state, one action between
+consecutive frames): the same CNN; action t is classified from frames (t, t+1), the perceptions of
+state t from frame t. No decoder: it knows the number of frames, so <e> is placed right after the
+last action with confidence 1 and it never fails to end (docs/neural.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from plans_py.data.loader import IGNORE
+from plans_py.neural.data import Shapes
+
+ARCHITECTURES = ("plans", "aligned")
+HIDDEN = 512  # LSTM units of the encoder and both decoders (paper appendix)
+CNN_CHANNELS = {"karel": (16, 32, 48), "vizdoom": (16, 32, 48, 48, 48)}  # paper appendix
+LEAKY_SLOPE = 0.2  # demo2program ops.py
+BN_EPS, BN_MOMENTUM = 1e-3, 0.1  # TF batch norm defaults: eps 1e-3, decay 0.9
+ALIGNED_HIDDEN = 256  # width of the aligned model's classifier heads
+
+
+@dataclass(frozen=True)
+class Losses:
+    total: torch.Tensor
+    action: torch.Tensor
+    perception: torch.Tensor
+    action_accuracy: torch.Tensor  # teacher-forced token accuracy over valid positions (<e> included)
+    perception_accuracy: torch.Tensor
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Greedy outputs for N demonstrations, padded to T steps."""
+
+    actions: torch.Tensor  # [N, T] long, <e> = num_actions at position num_emitted
+    action_conf: torch.Tensor  # [N, T] float
+    num_actions: torch.Tensor  # [N] long: position of the first <e>, -1 when none was produced
+    perceptions: torch.Tensor  # [N, T, P] bool, one vector per state
+    perception_conf: torch.Tensor  # [N, T, P] float
+
+
+class FrameEncoder(nn.Module):
+    """Per-frame CNN: conv 3x3 stride 2 -> LeakyReLU(0.2) -> batch norm, per layer; flattened."""
+
+    def __init__(self, frame: tuple[int, int, int], channels: tuple[int, ...]) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        previous = frame[2]
+        for width in channels:
+            conv = nn.Conv2d(previous, width, kernel_size=3, stride=2, padding=1)
+            nn.init.xavier_uniform_(conv.weight)
+            nn.init.zeros_(conv.bias)
+            layers += [conv, nn.LeakyReLU(LEAKY_SLOPE), nn.BatchNorm2d(width, eps=BN_EPS, momentum=BN_MOMENTUM)]
+            previous = width
+        self.net = nn.Sequential(*layers)
+        with torch.no_grad():
+            self.out_dim = int(self.net(torch.zeros(2, frame[2], frame[0], frame[1])).flatten(1).shape[1])
+
+    def forward(self, frames: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+        """[N, T, H, W, C] -> [N, T, F]; only frames t < length are encoded (and seen by batch norm)."""
+        n, t = frames.shape[:2]
+        valid = torch.arange(t, device=frames.device)[None, :] < lengths[:, None]
+        encoded = self.net(frames[valid].permute(0, 3, 1, 2)).flatten(1)
+        out = encoded.new_zeros(n, t, encoded.shape[1])
+        out[valid] = encoded
+        return out
+
+
+def valid_mask(lengths: torch.Tensor, steps: int) -> torch.Tensor:
+    return torch.arange(steps, device=lengths.device)[None, :] < lengths[:, None]
+
+
+def perception_loss(logits: torch.Tensor, targets: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """logits [N, T, P, 2], targets [N, T, P] (IGNORE past the end): summed per-primitive mean CE, accuracy."""
+    p = logits.shape[2]
+    per_primitive = F.cross_entropy(
+        logits.permute(0, 3, 1, 2).float(), targets, ignore_index=IGNORE, reduction="none"
+    )  # [N, T, P]
+    valid = targets != IGNORE
+    counts = valid.sum(dim=(0, 1)).clamp(min=1)
+    loss = (per_primitive.sum(dim=(0, 1)) / counts).sum()
+    correct = (logits.argmax(-1) == targets) & valid
+    accuracy = correct.sum().float() / valid.sum().clamp(min=1) if p else loss.new_zeros(())
+    return loss, accuracy
+
+
+def action_loss(logits: torch.Tensor, targets: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """logits [N, T, C], targets [N, T] (IGNORE outside the demo): mean CE over valid positions, accuracy."""
+    loss = F.cross_entropy(logits.flatten(0, 1).float(), targets.flatten(), ignore_index=IGNORE)
+    valid = targets != IGNORE
+    accuracy = ((logits.argmax(-1) == targets) & valid).sum().float() / valid.sum().clamp(min=1)
+    return loss, accuracy
+
+
+def softmax_choice(logits: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The argmax class and its softmax probability (the paper's token confidence)."""
+    probs = torch.softmax(logits.float(), dim=-1)
+    conf, choice = probs.max(dim=-1)
+    return choice, conf
+
+
+# -- plans --------------------------------------------------------------------------------------------
+
+
+class AttentionDecoder(nn.Module):
+    """An LSTM decoder with Luong attention and input feeding (TF AttentionWrapper semantics).
+
+    Cell input = [input embedding; previous attention vector]. The embedding's share of the gates
+    is computed for all steps in one matrix product when the inputs are known (teacher forcing).
+    """
+
+    def __init__(self, embed_dim: int, memory_dim: int, hidden: int = HIDDEN) -> None:
+        super().__init__()
+        self.hidden = hidden
+        self.input_gates = nn.Linear(embed_dim, 4 * hidden)  # gate order i, f, g, o
+        self.recurrent_gates = nn.Linear(2 * hidden, 4 * hidden, bias=False)  # on [attention; h]
+        self.memory_layer = nn.Linear(memory_dim, hidden, bias=False)  # Luong keys
+        self.attention_layer = nn.Linear(hidden + memory_dim, hidden, bias=False)  # no tanh (TF1 behaviour)
+        with torch.no_grad():
+            self.input_gates.bias.zero_()
+            self.input_gates.bias[hidden : 2 * hidden] = 1.0  # forget bias 1, as TF's BasicLSTMCell
+
+    def start(self, memory: torch.Tensor, memory_lengths: torch.Tensor, h: torch.Tensor, c: torch.Tensor):
+        keys = self.memory_layer(memory)
+        masked = ~valid_mask(memory_lengths, memory.shape[1])
+        attention = h.new_zeros(h.shape[0], self.hidden)
+        return (h, c, attention), (keys, memory, masked)
+
+    def step(self, gates_in: torch.Tensor, state, memory_pack):
+        h, c, attention = state
+        keys, memory, masked = memory_pack
+        gates = gates_in + self.recurrent_gates(torch.cat([attention, h], dim=-1))
+        i, f, g, o = gates.chunk(4, dim=-1)
+        c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+        h = torch.sigmoid(o) * torch.tanh(c)
+        scores = torch.bmm(keys, h.unsqueeze(-1)).squeeze(-1).float()  # unscaled multiplicative score
+        weights = torch.softmax(scores.masked_fill(masked, float("-inf")), dim=-1).to(memory.dtype)
+        context = torch.bmm(weights.unsqueeze(1), memory).squeeze(1)
+        attention = self.attention_layer(torch.cat([h, context], dim=-1))
+        return (h, c, attention), attention
+
+
+class PlansModel(nn.Module):
+    arch = "plans"
+
+    def __init__(self, shapes: Shapes, hidden: int = HIDDEN) -> None:
+        super().__init__()
+        self.shapes = shapes
+        a, p = shapes.num_actions, shapes.num_perceptions
+        self.end_token = a
+        self.action_start = a + 1  # the one start token, for teacher forcing and greedy decoding
+        self.cnn = FrameEncoder(shapes.frame, CNN_CHANNELS[shapes.env])
+        self.encoder = nn.LSTM(self.cnn.out_dim, hidden, batch_first=True)
+        with torch.no_grad():
+            self.encoder.bias_ih_l0[hidden : 2 * hidden] = 1.0  # forget bias 1 (TF), PyTorch order i, f, g, o
+            self.encoder.bias_hh_l0.zero_()
+        self.action_embedding = nn.Embedding(a + 2, hidden)  # actions, <e>, start
+        # One embedding row per (primitive, value) with value in {false, true, start}; a state's input
+        # is the sum over its primitives.
+        self.perception_embedding = nn.Embedding(3 * p, hidden)
+        for embedding in (self.action_embedding, self.perception_embedding):
+            nn.init.uniform_(embedding.weight, -0.01, 0.01)
+        self.action_decoder = AttentionDecoder(hidden, hidden, hidden)
+        self.perception_decoder = AttentionDecoder(hidden, hidden, hidden)
+        self.action_out = nn.Linear(hidden, a + 1, bias=False)
+        self.perception_out = nn.Linear(hidden, 2 * p, bias=False)
+        self.register_buffer("primitive_offsets", torch.arange(p) * 3, persistent=False)
+
+    def encode(self, frames: torch.Tensor, lengths: torch.Tensor):
+        features = self.cnn(frames, lengths)
+        packed = nn.utils.rnn.pack_padded_sequence(features, lengths.cpu(), batch_first=True, enforce_sorted=False)
+        outputs, (h, c) = self.encoder(packed)
+        memory, _ = nn.utils.rnn.pad_packed_sequence(outputs, batch_first=True, total_length=frames.shape[1])
+        return memory, h[0], c[0]  # decoder state = encoder (h, c), the right way round
+
+    def embed_perceptions(self, values: torch.Tensor) -> torch.Tensor:
+        """values [..., P] in {0, 1, 2 = start} -> [..., hidden]."""
+        return self.perception_embedding(values + self.primitive_offsets).sum(dim=-2)
+
+    def _teacher_forced(self, decoder, inputs, memory, lengths, h, c, steps):
+        state, pack = decoder.start(memory, lengths, h, c)
+        gates_in = decoder.input_gates(inputs[:, :steps])
+        outputs = []
+        for t in range(steps):
+            state, attention = decoder.step(gates_in[:, t], state, pack)
+            outputs.append(attention)
+        return torch.stack(outputs, dim=1)
+
+    def losses(self, frames, lengths, action_targets, perception_targets) -> Losses:
+        steps = int(lengths.max())
+        memory, h, c = self.encode(frames, lengths)
+        action_targets, perception_targets = action_targets[:, :steps], perception_targets[:, :steps]
+        n = frames.shape[0]
+        previous_actions = action_targets[:, :-1].clamp(min=0)  # IGNORE only occurs after <e>: any value does
+        action_inputs = torch.cat([previous_actions.new_full((n, 1), self.action_start), previous_actions], 1)
+        start = perception_targets.new_full((n, 1, self.shapes.num_perceptions), 2)
+        perception_inputs = torch.cat([start, perception_targets[:, :-1].clamp(min=0)], 1)
+        action_hidden = self._teacher_forced(
+            self.action_decoder, self.action_embedding(action_inputs), memory, lengths, h, c, steps
+        )
+        perception_hidden = self._teacher_forced(
+            self.perception_decoder, self.embed_perceptions(perception_inputs), memory, lengths, h, c, steps
+        )
+        a_loss, a_acc = action_loss(self.action_out(action_hidden), action_targets)
+        p_logits = self.perception_out(perception_hidden).unflatten(-1, (self.shapes.num_perceptions, 2))
+        p_loss, p_acc = perception_loss(p_logits, perception_targets)
+        return Losses(a_loss + p_loss, a_loss, p_loss, a_acc, p_acc)
+
+    @torch.no_grad()
+    def decode(self, frames: torch.Tensor, lengths: torch.Tensor) -> Prediction:
+        n, max_len, p = frames.shape[0], self.shapes.max_len, self.shapes.num_perceptions
+        memory, h, c = self.encode(frames, lengths)
+        device = frames.device
+        actions = torch.zeros(n, max_len, dtype=torch.long, device=device)
+        action_conf = torch.zeros(n, max_len, device=device)
+        ended = torch.full((n,), -1, dtype=torch.long, device=device)
+        decoder = self.action_decoder
+        state, pack = decoder.start(memory, lengths, h, c)
+        token = torch.full((n,), self.action_start, dtype=torch.long, device=device)
+        for t in range(max_len):
+            state, attention = decoder.step(decoder.input_gates(self.action_embedding(token)), state, pack)
+            token, conf = softmax_choice(self.action_out(attention))
+            actions[:, t], action_conf[:, t] = token, conf
+            ended = torch.where((ended < 0) & (token == self.end_token), t, ended)
+            if bool((ended >= 0).all()):
+                break
+        # Perceptions for the states up to and including the one at which <e> was emitted.
+        states_needed = int(torch.where(ended >= 0, ended + 1, max_len).max())
+        perceptions = torch.zeros(n, max_len, p, dtype=torch.bool, device=device)
+        perception_conf = torch.zeros(n, max_len, p, device=device)
+        decoder = self.perception_decoder
+        state, pack = decoder.start(memory, lengths, h, c)
+        values = torch.full((n, p), 2, dtype=torch.long, device=device)
+        for t in range(states_needed):
+            state, attention = decoder.step(decoder.input_gates(self.embed_perceptions(values)), state, pack)
+            values, conf = softmax_choice(self.perception_out(attention).unflatten(-1, (p, 2)))
+            perceptions[:, t], perception_conf[:, t] = values.bool(), conf
+        return Prediction(actions, action_conf, ended, perceptions, perception_conf)
+
+
+# -- aligned ------------------------------------------------------------------------------------------
+
+
+def head(inputs: int, outputs: int) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Linear(inputs, ALIGNED_HIDDEN), nn.LeakyReLU(LEAKY_SLOPE), nn.Linear(ALIGNED_HIDDEN, outputs)
+    )
+
+
+class AlignedModel(nn.Module):
+    arch = "aligned"
+
+    def __init__(self, shapes: Shapes) -> None:
+        super().__init__()
+        self.shapes = shapes
+        self.end_token = shapes.num_actions
+        self.cnn = FrameEncoder(shapes.frame, CNN_CHANNELS[shapes.env])
+        self.action_head = head(2 * self.cnn.out_dim, shapes.num_actions)
+        self.perception_head = head(self.cnn.out_dim, 2 * shapes.num_perceptions)
+
+    def _logits(self, frames, lengths):
+        steps = int(lengths.max())
+        features = self.cnn(frames[:, :steps], lengths)
+        pairs = torch.cat([features[:, :-1], features[:, 1:]], dim=-1)  # [N, steps - 1, 2F]
+        action_logits = self.action_head(pairs)
+        perception_logits = self.perception_head(features).unflatten(-1, (self.shapes.num_perceptions, 2))
+        return steps, action_logits, perception_logits
+
+    def losses(self, frames, lengths, action_targets, perception_targets) -> Losses:
+        steps, action_logits, perception_logits = self._logits(frames, lengths)
+        # Only the real actions are learnt; <e> follows from the frame count.
+        targets = action_targets[:, : steps - 1]
+        targets = targets.masked_fill(targets == self.end_token, IGNORE)
+        a_loss, a_acc = action_loss(action_logits, targets)
+        p_loss, p_acc = perception_loss(perception_logits, perception_targets[:, :steps])
+        return Losses(a_loss + p_loss, a_loss, p_loss, a_acc, p_acc)
+
+    @torch.no_grad()
+    def decode(self, frames: torch.Tensor, lengths: torch.Tensor) -> Prediction:
+        n, max_len, p = frames.shape[0], self.shapes.max_len, self.shapes.num_perceptions
+        steps, action_logits, perception_logits = self._logits(frames, lengths)
+        device = frames.device
+        actions = torch.zeros(n, max_len, dtype=torch.long, device=device)
+        action_conf = torch.zeros(n, max_len, device=device)
+        choice, conf = softmax_choice(action_logits)
+        actions[:, : steps - 1], action_conf[:, : steps - 1] = choice, conf
+        ended = lengths - 1  # <e> right after the last action, certain: the frame count says so
+        rows = torch.arange(n, device=device)
+        actions[rows, ended], action_conf[rows, ended] = self.end_token, 1.0
+        after = ~valid_mask(lengths, max_len)
+        actions, action_conf = actions.masked_fill(after, 0), action_conf.masked_fill(after, 0.0)
+        perceptions = torch.zeros(n, max_len, p, dtype=torch.bool, device=device)
+        perception_conf = torch.zeros(n, max_len, p, device=device)
+        values, conf = softmax_choice(perception_logits)
+        inside = valid_mask(lengths, steps).unsqueeze(-1)
+        perceptions[:, :steps], perception_conf[:, :steps] = values.bool() & inside, conf * inside
+        return Prediction(actions, action_conf, ended, perceptions, perception_conf)
+
+
+def build_model(arch: str, shapes: Shapes) -> nn.Module:
+    if arch == "plans":
+        return PlansModel(shapes)
+    if arch == "aligned":
+        return AlignedModel(shapes)
+    raise ValueError(f"unknown architecture {arch!r}; expected one of {', '.join(ARCHITECTURES)}")

@@ -1,0 +1,246 @@
+"""Training loop for the spec-inference networks: resumable, atomic checkpoints, a metrics CSV.
+
+Each step draws `batch_size` training programs with a generator seeded by (seed, step), so a run
+resumed from a checkpoint at step s sees exactly the batches an uninterrupted run would have seen.
+Every `eval_every` steps (and at the end) the model decodes up to `eval_programs` validation programs
+greedily and the metrics CSV records the fraction of demonstrations whose whole action sequence and
+all perceptions are exactly right.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import time
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from plans_py.files import write_json_atomic, write_text_atomic
+from plans_py.neural.checkpoint import CONFIG, METRICS, CheckpointError, check_compatible, save_checkpoint
+from plans_py.neural.checkpoint import load_checkpoint as read_checkpoint
+from plans_py.neural.data import SplitArrays, load_split
+from plans_py.neural.metrics import exact_demos, token_accuracies
+from plans_py.neural.model import ARCHITECTURES, build_model
+from plans_py.provenance import provenance
+
+METRIC_FIELDS = (
+    "step", "loss", "action_loss", "perception_loss", "action_acc", "perception_acc",
+    "val_action_acc", "val_perception_acc", "val_exact_demo", "demos_per_s", "elapsed_s",
+)
+
+
+class TrainConfigError(ValueError):
+    """A training configuration with an unknown key or a bad value."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training settings; defaults are the paper's Karel settings (spec/plans-original.md 1.5)."""
+
+    arch: str = "plans"
+    steps: int = 10000
+    batch_size: int = 32  # programs per step; each brings k demonstrations
+    k: int = 10
+    lr: float = 1e-3  # Adam, constant
+    clip_norm: float = 20.0  # global gradient-norm clipping
+    checkpoint_every: int = 200
+    log_every: int = 50  # metrics CSV row (training losses averaged since the last row)
+    eval_every: int = 200  # greedy validation
+    eval_programs: int = 200  # validation programs decoded per evaluation
+    seed: int = 0
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        if self.arch not in ARCHITECTURES:
+            raise TrainConfigError(f"arch is {self.arch!r}; expected one of {', '.join(ARCHITECTURES)}")
+        for name in ("steps", "batch_size", "k", "checkpoint_every", "log_every", "eval_every", "eval_programs"):
+            if getattr(self, name) < 1:
+                raise TrainConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.device not in ("cpu", "cuda") and not self.device.startswith("cuda:"):
+            raise TrainConfigError(f"device is {self.device!r}; expected cpu or cuda")
+
+    def replace(self, **changes) -> TrainConfig:
+        return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+
+def read_config(path: Path) -> TrainConfig:
+    """The [train] table of a TOML file (other tables, e.g. [dataset] or [solve], are ignored)."""
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except (OSError, tomllib.TOMLDecodeError) as error:
+        raise TrainConfigError(f"{path}: cannot read the config ({error})") from None
+    table = data.get("train", {})
+    if not isinstance(table, dict):
+        raise TrainConfigError(f"{path}: 'train' must be a table")
+    known = {f.name: f.type for f in dataclasses.fields(TrainConfig)}
+    for key in table:
+        if key not in known:
+            raise TrainConfigError(f"{path}: [train] has unknown key {key!r}; known: {', '.join(known)}")
+    try:
+        return TrainConfig(**table)
+    except TypeError as error:
+        raise TrainConfigError(f"{path}: [train]: {error}") from None
+
+
+def resolve_device(name: str) -> torch.device:
+    device = torch.device(name)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise TrainConfigError(f"device {name!r} asked for, but this torch build sees no CUDA GPU")
+    return device
+
+
+def autocast(device: torch.device):
+    """bf16 autocast on CUDA; full precision on the CPU."""
+    if device.type == "cuda":
+        return torch.autocast(device_type="cuda", dtype=torch.bfloat16)
+    return contextlib.nullcontext()
+
+
+def to_device(split: SplitArrays, rows: np.ndarray, device: torch.device):
+    """Programs `rows` packed as len(rows) * k sequences: frames, lengths, action and perception targets."""
+    frames = torch.from_numpy(split.states[rows].astype(np.float32)).flatten(0, 1)
+    lengths = torch.from_numpy(split.lengths[rows]).flatten()
+    actions = torch.from_numpy(split.action_targets[rows]).flatten(0, 1)
+    percepts = torch.from_numpy(split.perception_targets[rows]).flatten(0, 1)
+    return frames.to(device), lengths.to(device), actions.to(device), percepts.to(device)
+
+
+def batch_rows(seed: int, step: int, num_programs: int, batch_size: int) -> np.ndarray:
+    rng = np.random.default_rng([seed, step])
+    return rng.choice(num_programs, size=batch_size, replace=num_programs < batch_size)
+
+
+def evaluate(model, split: SplitArrays, device: torch.device, batch_size: int = 32) -> dict[str, float]:
+    """Greedy decoding of `split`: exact-demo fraction and token accuracies."""
+    was_training = model.training
+    model.eval()
+    exact, action_acc, percept_acc, weights = [], [], [], []
+    with torch.no_grad(), autocast(device):
+        for start in range(0, len(split), batch_size):
+            rows = np.arange(start, min(start + batch_size, len(split)))
+            frames, lengths, actions, percepts = to_device(split, rows, device)
+            prediction = model.decode(frames, lengths)
+            exact.append(exact_demos(prediction, lengths, actions, percepts).cpu())
+            a, p = token_accuracies(prediction, lengths, actions, percepts)
+            action_acc.append(a)
+            percept_acc.append(p)
+            weights.append(len(rows))
+    model.train(was_training)
+    return {
+        "val_exact_demo": float(torch.cat(exact).float().mean()),
+        "val_action_acc": float(np.average(action_acc, weights=weights)),
+        "val_perception_acc": float(np.average(percept_acc, weights=weights)),
+    }
+
+
+def _trim_metrics(path: Path, step: int) -> None:
+    """Drop metric rows written after the checkpoint we resume from (they will be written again)."""
+    if not path.exists():
+        return
+    with path.open() as handle:
+        rows = [row for row in csv.DictReader(handle) if int(row["step"]) <= step]
+    lines = [",".join(METRIC_FIELDS)] + [",".join(row.get(f, "") for f in METRIC_FIELDS) for row in rows]
+    write_text_atomic(path, "\n".join(lines) + "\n")
+
+
+def train(
+    dataset_dir: Path, run_dir: Path, config: TrainConfig,
+    progress: Callable[[int, int, dict], None] | None = None, log: Callable[[str], None] = lambda _: None,
+) -> dict:
+    """Train (or resume training) into `run_dir`; returns the last metrics row."""
+    run_dir = Path(run_dir)
+    device = resolve_device(config.device)
+    config_path = run_dir / CONFIG
+    state = None
+    if (run_dir / "checkpoint.pt").exists():
+        state = read_checkpoint(run_dir)
+        saved = TrainConfig(**state["config"])
+        # steps (to train further) and device may change on resume; anything else would silently mix runs.
+        for field in dataclasses.fields(TrainConfig):
+            if field.name not in ("steps", "device") and getattr(saved, field.name) != getattr(config, field.name):
+                raise CheckpointError(
+                    f"{run_dir / 'checkpoint.pt'}: the run was started with {field.name}="
+                    f"{getattr(saved, field.name)!r}, not {getattr(config, field.name)!r}; use another --out"
+                )
+    train_split = load_split(dataset_dir, "train", k=config.k)
+    val_split = load_split(dataset_dir, "val", k=config.k, limit=config.eval_programs)
+    shapes = train_split.shapes
+    torch.manual_seed(config.seed)
+    model = build_model(config.arch, shapes).to(device)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    step = 0
+    if state is not None:
+        check_compatible(run_dir / "checkpoint.pt", state, shapes, config.arch)
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        step = int(state["step"])
+        log(f"resuming {run_dir} at step {step}")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(config_path, {
+        "config": dataclasses.asdict(config), "shapes": shapes.to_dict(),
+        "provenance": provenance("plans train", dataset=str(dataset_dir)),
+    })
+    metrics_path = run_dir / METRICS
+    _trim_metrics(metrics_path, step)
+    new_file = not metrics_path.exists()
+    metrics_file = metrics_path.open("a", newline="")
+    writer = csv.DictWriter(metrics_file, fieldnames=METRIC_FIELDS)
+    if new_file:
+        writer.writeheader()
+    elapsed_before = float(state.get("elapsed_s", 0.0)) if state else 0.0
+    started = time.perf_counter()
+
+    def checkpoint() -> None:
+        save_checkpoint(run_dir, {
+            "arch": config.arch, "shapes": shapes.to_dict(), "config": dataclasses.asdict(config), "step": step,
+            "model": model.state_dict(), "optimizer": optimizer.state_dict(), "dataset": str(dataset_dir),
+            "elapsed_s": elapsed_before + time.perf_counter() - started,
+        })
+
+    model.train()
+    sums = {"loss": 0.0, "action_loss": 0.0, "perception_loss": 0.0, "action_acc": 0.0, "perception_acc": 0.0}
+    count, window_start, last_row = 0, time.perf_counter(), {}
+    try:
+        while step < config.steps:
+            rows = batch_rows(config.seed, step, len(train_split), config.batch_size)
+            frames, lengths, actions, percepts = to_device(train_split, rows, device)
+            with autocast(device):
+                losses = model.losses(frames, lengths, actions, percepts)
+            optimizer.zero_grad(set_to_none=True)
+            losses.total.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), config.clip_norm)
+            optimizer.step()
+            step += 1
+            for key, value in (("loss", losses.total), ("action_loss", losses.action),
+                               ("perception_loss", losses.perception), ("action_acc", losses.action_accuracy),
+                               ("perception_acc", losses.perception_accuracy)):
+                sums[key] += float(value.detach())
+            count += 1
+            last = step == config.steps
+            if step % config.log_every == 0 or last:
+                seconds = time.perf_counter() - window_start
+                row: dict = {"step": step, **{key: f"{value / count:.6f}" for key, value in sums.items()}}
+                row["demos_per_s"] = f"{count * config.batch_size * config.k / seconds:.1f}"
+                if step % config.eval_every == 0 or last:
+                    row.update({key: f"{value:.6f}" for key, value in evaluate(model, val_split, device).items()})
+                row["elapsed_s"] = f"{elapsed_before + time.perf_counter() - started:.1f}"
+                writer.writerow(row)
+                metrics_file.flush()
+                last_row = row
+                sums = dict.fromkeys(sums, 0.0)
+                count, window_start = 0, time.perf_counter()
+            if step % config.checkpoint_every == 0 or last:
+                checkpoint()
+            if progress is not None:
+                progress(step, config.steps, last_row)
+    finally:
+        metrics_file.close()
+    if state is not None and int(state["step"]) >= config.steps:
+        log(f"{run_dir}: already trained for {state['step']} steps (>= {config.steps}); nothing to do")
+    return last_row

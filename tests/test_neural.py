@@ -1,0 +1,188 @@
+"""Spec-inference networks: training, resume, inference into specs.h5, bad input."""
+
+from __future__ import annotations
+
+import csv
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import torch
+
+from plans_py.data.dataset import DatasetError
+from plans_py.data.defaults import KarelDatasetConfig
+from plans_py.data.karel_dataset import generate_dataset
+from plans_py.neural.checkpoint import CheckpointError, check_compatible, load_checkpoint
+from plans_py.neural.data import Shapes, load_split
+from plans_py.neural.infer import demo_specs, infer_specs
+from plans_py.neural.metrics import exact_demos
+from plans_py.neural.model import Prediction, build_model
+from plans_py.neural.train import TrainConfig, TrainConfigError, read_config, to_device, train
+from plans_py.synth.specs import Specs
+
+ROOT = Path(__file__).resolve().parents[1]
+K = 3
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("karel")
+    generate_dataset(out, KarelDatasetConfig(num_train=24, num_test=4, num_val=4))
+    return out
+
+
+def tiny(arch: str, steps: int, **changes) -> TrainConfig:
+    settings = dict(arch=arch, steps=steps, batch_size=4, k=K, checkpoint_every=steps, log_every=5,
+                    eval_every=10, eval_programs=4, seed=1)
+    settings.update(changes)
+    return TrainConfig(**settings)
+
+
+def metric_rows(run: Path) -> list[dict]:
+    with (run / "metrics.csv").open() as handle:
+        return list(csv.DictReader(handle))
+
+
+@pytest.mark.parametrize("arch,steps", [("aligned", 30), ("plans", 10)])
+def test_loss_falls(dataset, tmp_path, arch, steps):
+    train(dataset, tmp_path / "run", tiny(arch, steps, log_every=2 if arch == "plans" else 5))
+    rows = metric_rows(tmp_path / "run")
+    assert float(rows[-1]["loss"]) < float(rows[0]["loss"])
+    assert rows[-1]["val_exact_demo"] != ""  # the final row always carries the greedy validation
+
+
+def test_resume_continues_with_same_weights(dataset, tmp_path):
+    whole = tmp_path / "whole"
+    train(dataset, whole, tiny("aligned", 8, checkpoint_every=4))
+    parts = tmp_path / "parts"
+
+    def interrupt(step, total, row):
+        if step == 6:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(dataset, parts, tiny("aligned", 8, checkpoint_every=4), progress=interrupt)
+    assert load_checkpoint(parts)["step"] == 4
+    train(dataset, parts, tiny("aligned", 8, checkpoint_every=4))  # the same command again: resumes at 4
+    a, b = load_checkpoint(whole), load_checkpoint(parts)
+    assert a["step"] == b["step"] == 8
+    for name, tensor in a["model"].items():
+        assert torch.equal(tensor, b["model"][name]), name
+    assert [r["step"] for r in metric_rows(parts)] == [r["step"] for r in metric_rows(whole)]
+
+
+def test_resume_refuses_another_architecture(dataset, tmp_path):
+    train(dataset, tmp_path / "run", tiny("aligned", 2))
+    with pytest.raises(CheckpointError, match="arch"):
+        train(dataset, tmp_path / "run", tiny("plans", 4))
+
+
+def test_padded_frames_do_not_change_anything(dataset):
+    split = load_split(dataset, "train", k=K, limit=4)
+    frames, lengths, actions, percepts = to_device(split, np.arange(4), torch.device("cpu"))
+    noisy = frames.clone()
+    pad = torch.arange(frames.shape[1])[None, :] >= lengths[:, None]
+    noisy[pad] = torch.rand_like(noisy[pad])
+    for arch in ("plans", "aligned"):
+        torch.manual_seed(0)
+        model = build_model(arch, split.shapes).train()  # batch statistics: padding must stay out of them
+        clean_loss = model.losses(frames, lengths, actions, percepts).total
+        noisy_loss = model.losses(noisy, lengths, actions, percepts).total
+        assert torch.allclose(clean_loss, noisy_loss), arch
+
+
+def ground_truth_prediction(split, rows) -> tuple[Prediction, tuple]:
+    frames, lengths, actions, percepts = to_device(split, rows, torch.device("cpu"))
+    n = lengths - 1
+    return Prediction(
+        actions=actions.clamp(min=0), action_conf=torch.ones(actions.shape), num_actions=n,
+        perceptions=percepts.clamp(min=0).bool(), perception_conf=torch.ones(percepts.shape),
+    ), (lengths, actions, percepts)
+
+
+def test_exactness_of_predictions(dataset):
+    split = load_split(dataset, "val", k=K)
+    prediction, (lengths, actions, percepts) = ground_truth_prediction(split, np.arange(2))
+    assert exact_demos(prediction, lengths, actions, percepts).all()
+    prediction.perceptions[0, int(lengths[0]) - 1, 2] ^= True  # the final state counts too
+    prediction.num_actions[1] += 1  # ending one step late is wrong
+    assert exact_demos(prediction, lengths, actions, percepts).tolist() == [False, False] + [True] * (2 * K - 2)
+
+
+def test_demo_without_end_token_is_dropped(dataset):
+    split = load_split(dataset, "val", k=K)
+    prediction, _ = ground_truth_prediction(split, np.arange(1))
+    prediction.num_actions[1] = -1
+    demos, dropped = demo_specs(prediction, 0, K)
+    assert dropped == 1 and [d.demo_index for d in demos] == [0, 2]
+    assert len(demos[0].actions) + 1 == len(demos[0].perceptions) == int(split.lengths[0, 0])
+
+
+@pytest.mark.parametrize("arch", ["aligned", "plans"])
+def test_infer_writes_specs(dataset, tmp_path, arch):
+    run = tmp_path / "run"
+    train(dataset, run, tiny(arch, 2))
+    seen = []
+    summary = infer_specs(dataset, run, tmp_path / "specs.h5", split="test", k=2, batch_size=3,
+                          progress=lambda done, total: seen.append((done, total)))
+    assert seen[-1] == (4, 4)
+    assert summary["programs"] == 4 and summary["demos"] == 8
+    with Specs(tmp_path / "specs.h5") as specs:
+        assert specs.source == f"network:{arch}" and specs.k == 2 and len(specs) == 4
+        programs = list(specs)
+    assert sum(p.dropped for p in programs) == summary["dropped_demos"]
+    for program in programs:
+        assert len(program.demos) + program.dropped == 2
+        for demo in program.demos:
+            assert ((demo.action_conf > 0) & (demo.action_conf <= 1)).all()
+            assert ((demo.perception_conf >= 0.5) & (demo.perception_conf <= 1)).all()  # 2-way softmax
+    if arch == "aligned":  # the end follows from the frame count: never dropped
+        assert summary["dropped_demos"] == 0
+
+
+def test_bad_inputs_raise_clear_errors(dataset, tmp_path):
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        infer_specs(dataset, tmp_path / "empty", tmp_path / "specs.h5")
+    train(dataset, tmp_path / "run", tiny("aligned", 1))
+    state = load_checkpoint(tmp_path / "run")
+    other = Shapes.from_dict({**state["shapes"], "frame": (80, 80, 3), "env": "vizdoom"})
+    with pytest.raises(CheckpointError, match="env"):
+        check_compatible(tmp_path / "run", state, other)
+    broken = tmp_path / "broken"
+    shutil.copytree(dataset, broken)
+    with h5py.File(broken / "data.hdf5", "a") as f:
+        for program_id in f:
+            if program_id != "data_info":
+                del f[program_id]["per"]
+    with pytest.raises(DatasetError, match="'per' is missing"):
+        load_split(broken, "test")
+
+
+def test_cli_shows_one_line(dataset, tmp_path):
+    result = subprocess.run(
+        [sys.executable, "-c", "from plans_py.cli import main; main()", "train", str(dataset), "--out",
+         str(tmp_path / "run"), "--device", "cuda:7" if torch.cuda.is_available() else "cuda", "--steps", "1"],
+        capture_output=True, text=True, env={"PYTHONPATH": str(ROOT / "src"), "PATH": "/usr/bin:/bin"},
+    )
+    if torch.cuda.is_available():
+        pytest.skip("this check needs a machine without CUDA")
+    assert result.returncode == 1
+    assert result.stderr.strip().splitlines()[-1].startswith("Error: device 'cuda'")
+    assert "Traceback" not in result.stderr
+
+
+def test_configs_read_only_the_train_table(tmp_path):
+    quick = read_config(ROOT / "configs" / "karel-quick.toml")
+    paper = read_config(ROOT / "configs" / "karel-paper.toml")
+    assert quick.arch == "aligned" and paper == TrainConfig(log_every=100)
+    for name in ("vizdoom-paper.toml", "vizdoom-ifelse-paper.toml"):
+        config = read_config(ROOT / "configs" / name)
+        assert (config.k, config.batch_size) == (25, 8)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[solve]\nbackend = 'z3'\n[train]\nstep = 3\n")
+    with pytest.raises(TrainConfigError, match="unknown key 'step'"):
+        read_config(bad)
