@@ -43,6 +43,17 @@ def load_checkpoint(run_dir: Path, map_location: str | torch.device = "cpu") -> 
     return state
 
 
+def restore(path: Path, module: torch.nn.Module | torch.optim.Optimizer, saved: dict) -> None:
+    """load_state_dict, with one clear line when the checkpoint's tensors do not fit this code's model."""
+    try:
+        module.load_state_dict(saved)
+    except (RuntimeError, ValueError, KeyError) as error:
+        first = str(error).strip().splitlines()[-1].strip()
+        raise CheckpointError(
+            f"{path}: the checkpoint does not fit this version's {type(module).__name__} ({first})"
+        ) from None
+
+
 def check_compatible(path: Path, state: dict, shapes: Shapes, arch: str | None = None) -> None:
     """Fail with one line if the checkpoint was made for another architecture or dataset shape."""
     if arch is not None and state["arch"] != arch:

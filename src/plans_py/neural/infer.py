@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from plans_py.neural.checkpoint import CHECKPOINT, check_compatible, load_checkpoint
+from plans_py.neural.checkpoint import CHECKPOINT, check_compatible, load_checkpoint, restore
 from plans_py.neural.data import Shapes, load_split
 from plans_py.neural.metrics import exact_demos
 from plans_py.neural.model import Prediction, build_model
@@ -24,10 +24,10 @@ from plans_py.provenance import provenance
 from plans_py.synth.specs import DemoSpec, ProgramSpec, SpecsWriter
 
 
-def model_from_checkpoint(state: dict, device: torch.device) -> torch.nn.Module:
+def model_from_checkpoint(path: Path, state: dict, device: torch.device) -> torch.nn.Module:
     """The trained model of a loaded checkpoint, in eval mode (batch norm on its moving averages)."""
     model = build_model(state["arch"], Shapes.from_dict(state["shapes"]))
-    model.load_state_dict(state["model"])
+    restore(path, model, state["model"])
     return model.to(device).eval()
 
 
@@ -66,7 +66,7 @@ def infer_specs(
         k = int(state["config"]["k"])
     data = load_split(dataset_dir, split, k=k)
     check_compatible(Path(run_dir) / CHECKPOINT, state, data.shapes)
-    model = model_from_checkpoint(state, torch_device)
+    model = model_from_checkpoint(Path(run_dir) / CHECKPOINT, state, torch_device)
     arch = state["arch"]
     meta = provenance("plans infer", dataset=str(dataset_dir), run=str(run_dir), split=split, k=k,
                       checkpoint_step=int(state["step"]), arch=arch)

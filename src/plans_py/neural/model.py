@@ -41,6 +41,9 @@ CNN_CHANNELS = {"karel": (16, 32, 48), "vizdoom": (16, 32, 48, 48, 48)}  # paper
 LEAKY_SLOPE = 0.2  # demo2program ops.py
 BN_EPS, BN_MOMENTUM = 1e-3, 0.1  # TF batch norm defaults: eps 1e-3, decay 0.9
 ALIGNED_HIDDEN = 256  # width of the aligned model's classifier heads
+# The aligned heads read every CNN layer whose flattened output is at most this wide, and always the last
+# (Karel: 256 + 128 + 48; ViZDoom: only the last, 432, as its early maps are 25,600 wide).
+ALIGNED_MAX_LAYER_FEATURES = 1024
 
 
 @dataclass(frozen=True)
@@ -70,21 +73,40 @@ class FrameEncoder(nn.Module):
         super().__init__()
         layers: list[nn.Module] = []
         previous = frame[2]
-        for width in channels:
-            conv = nn.Conv2d(previous, width, kernel_size=3, stride=2, padding=1)
+        for channels_out in channels:
+            conv = nn.Conv2d(previous, channels_out, kernel_size=3, stride=2, padding=1)
             nn.init.xavier_uniform_(conv.weight)
             nn.init.zeros_(conv.bias)
-            layers += [conv, nn.LeakyReLU(LEAKY_SLOPE), nn.BatchNorm2d(width, eps=BN_EPS, momentum=BN_MOMENTUM)]
-            previous = width
+            layers += [conv, nn.LeakyReLU(LEAKY_SLOPE), nn.BatchNorm2d(channels_out, eps=BN_EPS, momentum=BN_MOMENTUM)]
+            previous = channels_out
         self.net = nn.Sequential(*layers)
-        with torch.no_grad():
-            self.out_dim = int(self.net(torch.zeros(2, frame[2], frame[0], frame[1])).flatten(1).shape[1])
+        # Feature sizes by arithmetic (a probe forward pass would move the batch-norm statistics).
+        height, width, sizes = frame[0], frame[1], []
+        for channels_out in channels:
+            height, width = (height - 1) // 2 + 1, (width - 1) // 2 + 1  # 3x3, stride 2, padding 1
+            sizes.append(channels_out * height * width)
+        self.out_dim = sizes[-1]
+        self.all_layers_dim = sum(size for size in sizes[:-1] if size <= ALIGNED_MAX_LAYER_FEATURES) + sizes[-1]
 
-    def forward(self, frames: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
-        """[N, T, H, W, C] -> [N, T, F]; only frames t < length are encoded (and seen by batch norm)."""
+    def forward(self, frames: torch.Tensor, lengths: torch.Tensor, all_layers: bool = False) -> torch.Tensor:
+        """[N, T, H, W, C] -> [N, T, F]; only frames t < length are encoded (and seen by batch norm).
+
+        With `all_layers`, the flattened outputs (after batch norm) of the last layer and of every
+        earlier one at most ALIGNED_MAX_LAYER_FEATURES wide are concatenated: early layers keep the
+        spatial detail that the last one compresses away."""
         n, t = frames.shape[:2]
         valid = torch.arange(t, device=frames.device)[None, :] < lengths[:, None]
-        encoded = self.net(frames[valid].permute(0, 3, 1, 2)).flatten(1)
+        x = frames[valid].permute(0, 3, 1, 2)
+        if all_layers:
+            outputs = []
+            for index, layer in enumerate(self.net):
+                x = layer(x)
+                last = index == len(self.net) - 1
+                if isinstance(layer, nn.BatchNorm2d) and (last or x[0].numel() <= ALIGNED_MAX_LAYER_FEATURES):
+                    outputs.append(x.flatten(1))
+            encoded = torch.cat(outputs, dim=1)
+        else:
+            encoded = self.net(x).flatten(1)
         out = encoded.new_zeros(n, t, encoded.shape[1])
         out[valid] = encoded
         return out
@@ -279,12 +301,13 @@ class AlignedModel(nn.Module):
         self.shapes = shapes
         self.end_token = shapes.num_actions
         self.cnn = FrameEncoder(shapes.frame, CNN_CHANNELS[shapes.env])
-        self.action_head = head(2 * self.cnn.out_dim, shapes.num_actions)
-        self.perception_head = head(self.cnn.out_dim, 2 * shapes.num_perceptions)
+        width = self.cnn.all_layers_dim
+        self.action_head = head(2 * width, shapes.num_actions)
+        self.perception_head = head(width, 2 * shapes.num_perceptions)
 
     def _logits(self, frames, lengths):
         steps = int(lengths.max())
-        features = self.cnn(frames[:, :steps], lengths)
+        features = self.cnn(frames[:, :steps], lengths, all_layers=True)
         pairs = torch.cat([features[:, :-1], features[:, 1:]], dim=-1)  # [N, steps - 1, 2F]
         action_logits = self.action_head(pairs)
         perception_logits = self.perception_head(features).unflatten(-1, (self.shapes.num_perceptions, 2))

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from plans_py.files import write_json_atomic, write_text_atomic
-from plans_py.neural.checkpoint import CONFIG, METRICS, CheckpointError, check_compatible, save_checkpoint
+from plans_py.neural.checkpoint import CONFIG, METRICS, CheckpointError, check_compatible, restore, save_checkpoint
 from plans_py.neural.checkpoint import load_checkpoint as read_checkpoint
 from plans_py.neural.data import SplitArrays, load_split
 from plans_py.neural.metrics import exact_demos, token_accuracies
@@ -177,8 +177,8 @@ def train(
     step = 0
     if state is not None:
         check_compatible(run_dir / "checkpoint.pt", state, shapes, config.arch)
-        model.load_state_dict(state["model"])
-        optimizer.load_state_dict(state["optimizer"])
+        restore(run_dir / "checkpoint.pt", model, state["model"])
+        restore(run_dir / "checkpoint.pt", optimizer, state["optimizer"])
         step = int(state["step"])
         log(f"resuming {run_dir} at step {step}")
     run_dir.mkdir(parents=True, exist_ok=True)
