@@ -152,6 +152,10 @@ def test_bad_inputs_raise_clear_errors(dataset, tmp_path):
     other = Shapes.from_dict({**state["shapes"], "frame": (80, 80, 3), "env": "vizdoom"})
     with pytest.raises(CheckpointError, match="env"):
         check_compatible(tmp_path / "run", state, other)
+    state["model"]["perception_head.0.weight"] = torch.zeros(3, 3)  # e.g. a checkpoint of another code version
+    torch.save(state, tmp_path / "run" / "checkpoint.pt")
+    with pytest.raises(CheckpointError, match="does not fit"):
+        infer_specs(dataset, tmp_path / "run", tmp_path / "specs.h5")
     broken = tmp_path / "broken"
     shutil.copytree(dataset, broken)
     with h5py.File(broken / "data.hdf5", "a") as f:
