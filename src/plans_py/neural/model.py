@@ -151,8 +151,8 @@ def softmax_choice(logits: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
 class AttentionDecoder(nn.Module):
     """An LSTM decoder with Luong attention and input feeding (TF AttentionWrapper semantics).
 
-    Cell input = [input embedding; previous attention vector]. The embedding's share of the gates
-    is computed for all steps in one matrix product when the inputs are known (teacher forcing).
+    Cell input = [input embedding; previous attention vector]. `step` takes the embedding's share of
+    the gates precomputed (the caller looks it up in a per-symbol table, see PlansModel.gate_tables).
     """
 
     def __init__(self, embed_dim: int, memory_dim: int, hidden: int = HIDDEN) -> None:
@@ -219,13 +219,22 @@ class PlansModel(nn.Module):
         memory, _ = nn.utils.rnn.pad_packed_sequence(outputs, batch_first=True, total_length=frames.shape[1])
         return memory, h[0], c[0]  # decoder state = encoder (h, c), the right way round
 
-    def embed_perceptions(self, values: torch.Tensor) -> torch.Tensor:
-        """values [..., P] in {0, 1, 2 = start} -> [..., hidden]."""
-        return self.perception_embedding(values + self.primitive_offsets).sum(dim=-2)
+    def gate_tables(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Each decoder's input-gate share per input symbol: embedding then linear, precomputed once.
 
-    def _teacher_forced(self, decoder, inputs, memory, lengths, h, c, steps):
+        A decoder input is an embedding (actions) or a sum of embeddings (one per perception primitive
+        and value), and its gate share is linear in it, so a table lookup replaces a matrix product."""
+        actions = self.action_decoder.input_gates(self.action_embedding.weight)  # [A + 2, 4H], bias included
+        percepts = F.linear(self.perception_embedding.weight, self.perception_decoder.input_gates.weight)  # [3P, 4H]
+        return actions, percepts
+
+    def perception_gates(self, table: torch.Tensor, values: torch.Tensor) -> torch.Tensor:
+        """values [..., P] in {0, 1, 2 = start} -> the perception decoder's input-gate share [..., 4H]."""
+        bias = self.perception_decoder.input_gates.bias
+        return F.embedding(values + self.primitive_offsets, table).sum(dim=-2) + bias
+
+    def _teacher_forced(self, decoder, gates_in, memory, lengths, h, c, steps):
         state, pack = decoder.start(memory, lengths, h, c)
-        gates_in = decoder.input_gates(inputs[:, :steps])
         outputs = []
         for t in range(steps):
             state, attention = decoder.step(gates_in[:, t], state, pack)
@@ -241,11 +250,13 @@ class PlansModel(nn.Module):
         action_inputs = torch.cat([previous_actions.new_full((n, 1), self.action_start), previous_actions], 1)
         start = perception_targets.new_full((n, 1, self.shapes.num_perceptions), 2)
         perception_inputs = torch.cat([start, perception_targets[:, :-1].clamp(min=0)], 1)
+        action_table, perception_table = self.gate_tables()
         action_hidden = self._teacher_forced(
-            self.action_decoder, self.action_embedding(action_inputs), memory, lengths, h, c, steps
+            self.action_decoder, F.embedding(action_inputs, action_table), memory, lengths, h, c, steps
         )
         perception_hidden = self._teacher_forced(
-            self.perception_decoder, self.embed_perceptions(perception_inputs), memory, lengths, h, c, steps
+            self.perception_decoder, self.perception_gates(perception_table, perception_inputs), memory, lengths,
+            h, c, steps,
         )
         a_loss, a_acc = action_loss(self.action_out(action_hidden), action_targets)
         p_logits = self.perception_out(perception_hidden).unflatten(-1, (self.shapes.num_perceptions, 2))
@@ -256,6 +267,7 @@ class PlansModel(nn.Module):
     def decode(self, frames: torch.Tensor, lengths: torch.Tensor) -> Prediction:
         n, max_len, p = frames.shape[0], self.shapes.max_len, self.shapes.num_perceptions
         memory, h, c = self.encode(frames, lengths)
+        action_table, perception_table = self.gate_tables()
         device = frames.device
         actions = torch.zeros(n, max_len, dtype=torch.long, device=device)
         action_conf = torch.zeros(n, max_len, device=device)
@@ -264,7 +276,7 @@ class PlansModel(nn.Module):
         state, pack = decoder.start(memory, lengths, h, c)
         token = torch.full((n,), self.action_start, dtype=torch.long, device=device)
         for t in range(max_len):
-            state, attention = decoder.step(decoder.input_gates(self.action_embedding(token)), state, pack)
+            state, attention = decoder.step(F.embedding(token, action_table), state, pack)
             token, conf = softmax_choice(self.action_out(attention))
             actions[:, t], action_conf[:, t] = token, conf
             ended = torch.where((ended < 0) & (token == self.end_token), t, ended)
@@ -278,7 +290,7 @@ class PlansModel(nn.Module):
         state, pack = decoder.start(memory, lengths, h, c)
         values = torch.full((n, p), 2, dtype=torch.long, device=device)
         for t in range(states_needed):
-            state, attention = decoder.step(decoder.input_gates(self.embed_perceptions(values)), state, pack)
+            state, attention = decoder.step(self.perception_gates(perception_table, values), state, pack)
             values, conf = softmax_choice(self.perception_out(attention).unflatten(-1, (p, 2)))
             perceptions[:, t], perception_conf[:, t] = values.bool(), conf
         return Prediction(actions, action_conf, ended, perceptions, perception_conf)
