@@ -43,7 +43,9 @@ class SplitArrays:
     """The first k seen demonstrations of every program of one split."""
 
     ids: tuple[str, ...]
-    states: np.ndarray  # [N, k, T, H, W, C] stored dtype, zero after each demo's end
+    # [N, k, T, H, W, C] in the stored dtype, zero after each demo's end; boolean grids (Karel) are kept
+    # bit-packed along the channels ([..., ceil(C / 8)] uint8, 8x smaller: 25k Karel programs take 0.6 GB).
+    states: np.ndarray
     lengths: np.ndarray  # [N, k] int64 number of states
     action_targets: np.ndarray  # [N, k, T] int64: actions, <e> at n, IGNORE after
     perception_targets: np.ndarray  # [N, k, T, P] int64 0/1, IGNORE after the last state
@@ -55,6 +57,17 @@ class SplitArrays:
     @property
     def k(self) -> int:
         return int(self.lengths.shape[1])
+
+    @property
+    def packed(self) -> bool:
+        return self.states.shape[-1] != self.shapes.frame[-1]
+
+    def frames(self, rows: np.ndarray) -> np.ndarray:
+        """float32 frames [len(rows), k, T, H, W, C] of the programs `rows`."""
+        selected = self.states[rows]
+        if self.packed:
+            selected = np.unpackbits(selected, axis=-1, count=self.shapes.frame[-1])
+        return selected.astype(np.float32)
 
 
 def dataset_shapes(dataset: Dataset) -> Shapes:
@@ -99,10 +112,13 @@ def load_split(
                     f"{dataset.path}: group {program_id!r}: field 's_h' has frames of shape "
                     f"{list(record.seen.states.shape[2:])}, expected {list(shapes.frame)}"
                 )
-            if states is None:
-                states = np.zeros((n, k, t, *shapes.frame), dtype=record.seen.states.dtype)
             example = make_example(record, k, t, shapes.num_actions)
-            states[i] = example.states.astype(states.dtype)
+            frames = example.states.astype(record.seen.states.dtype)
+            if frames.dtype == np.bool_:
+                frames = np.packbits(frames, axis=-1)
+            if states is None:
+                states = np.zeros((n, *frames.shape), dtype=frames.dtype)
+            states[i] = frames
             lengths[i] = example.lengths
             actions[i] = example.action_targets
             percepts[i] = example.perception_targets

@@ -104,7 +104,7 @@ def autocast(device: torch.device):
 
 def to_device(split: SplitArrays, rows: np.ndarray, device: torch.device):
     """Programs `rows` packed as len(rows) * k sequences: frames, lengths, action and perception targets."""
-    frames = torch.from_numpy(split.states[rows].astype(np.float32)).flatten(0, 1)
+    frames = torch.from_numpy(split.frames(rows)).flatten(0, 1)
     lengths = torch.from_numpy(split.lengths[rows]).flatten()
     actions = torch.from_numpy(split.action_targets[rows]).flatten(0, 1)
     percepts = torch.from_numpy(split.perception_targets[rows]).flatten(0, 1)
