@@ -37,7 +37,12 @@ def train(dataset_dir: Path, run_dir: Path, config_file: Path | None, arch: str 
     config = config.replace(arch=arch, steps=steps, batch_size=batch_size, device=device, seed=seed)
     bar = tqdm(total=config.steps, desc=f"train {config.arch}", unit="step", dynamic_ncols=True)
 
+    started = []
+
     def progress(step: int, total: int, row: dict) -> None:
+        if not started:  # the first call gives the step training starts from (a resumed run's checkpoint)
+            started.append(step)
+            bar.initial = step  # so the rate counts only this session's steps
         bar.n = step
         if row:
             shown = {"loss": row.get("loss"), "exact": row.get("val_exact_demo") or None}

@@ -206,6 +206,8 @@ def train(
     model.train()
     sums = {"loss": 0.0, "action_loss": 0.0, "perception_loss": 0.0, "action_acc": 0.0, "perception_acc": 0.0}
     count, window_start, last_row = 0, time.perf_counter(), {}
+    if progress is not None:
+        progress(step, config.steps, {})
     try:
         while step < config.steps:
             rows = batch_rows(config.seed, step, len(train_split), config.batch_size)
