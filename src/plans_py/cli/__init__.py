@@ -14,6 +14,7 @@ from plans_py.cli.generate_vizdoom import vizdoom, vizdoom_ifelse
 from plans_py.cli.infer import infer
 from plans_py.cli.show import show
 from plans_py.cli.solve import solve
+from plans_py.cli.train import train
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -24,8 +25,9 @@ def cli() -> None:
     The pipeline is a chain of files, one command per stage:
 
     \b
-      plans generate   benchmark datasets (demo2program layout)
+      plans generate   benchmark datasets (demo2program layout): karel, vizdoom, vizdoom-ifelse
       plans show       print a program and render its demonstrations
+      plans train      train the network that infers specifications from demonstrations
       plans infer      specifications (actions, perceptions, confidences) per demo: network or --oracle
       plans solve      synthesize one program per specs entry (filter x sketch ladder)
       plans evaluate   execution / program / sequence accuracy of solutions
@@ -35,7 +37,7 @@ def cli() -> None:
 
 generate.add_command(vizdoom)
 generate.add_command(vizdoom_ifelse)
-for command in (generate, show, infer, solve, evaluate, compare):
+for command in (generate, show, train, infer, solve, evaluate, compare):
     cli.add_command(command)
 
 
