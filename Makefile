@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-slow lint demo reproduce benchmarks vizdoom-map clean docker
+.PHONY: install test test-slow lint demo reproduce readme-results benchmarks vizdoom-map clean docker
 
 $(STAMP): pyproject.toml scripts/install.sh
 	scripts/install.sh $(VENV)
@@ -20,12 +20,25 @@ test-slow: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
 
+# The main job end to end on a small config (minutes on a CPU), ending with the results table.
 demo: $(STAMP)
-	$(VENV)/bin/plans generate karel runs/demo/karel --num-train 200 --num-test 50 --num-val 50
-	$(VENV)/bin/plans show runs/demo/karel 1 --out runs/demo/program1.png
+	$(VENV)/bin/plans reproduce --config configs/karel-quick.toml --out runs/karel-quick
+
+# The paper-scale experiments: a GPU and hours to days (docs/reproduce.md).
+reproduce: $(STAMP)
+	$(VENV)/bin/plans reproduce --config configs/karel-paper.toml --out runs/karel-paper
+	$(VENV)/bin/plans reproduce --config configs/vizdoom-paper.toml --out runs/vizdoom-paper
+	$(VENV)/bin/plans reproduce --config configs/vizdoom-ifelse-paper.toml --out runs/vizdoom-ifelse-paper
+
+# README's results section from a finished run's report (never typed by hand).
+RUN ?= runs/karel-quick
+readme-results: $(STAMP)
+	$(PY) -m plans_py.reproduce.readme $(RUN) README.md
 
 benchmarks: $(STAMP)
 	$(PY) benchmarks/generate.py
+	$(PY) benchmarks/solver.py
+	$(PY) benchmarks/neural.py
 
 # The ViZDoom room (a WAD written by src/plans_py/envs/vizdoom_map.py, no external tool). It is also
 # built automatically on first use, into $$PLANS_CACHE or ~/.cache/plans-py.

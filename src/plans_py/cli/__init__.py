@@ -12,6 +12,7 @@ from plans_py.cli.evaluate import evaluate
 from plans_py.cli.generate import generate
 from plans_py.cli.generate_vizdoom import vizdoom, vizdoom_ifelse
 from plans_py.cli.infer import infer
+from plans_py.cli.reproduce import reproduce
 from plans_py.cli.show import show
 from plans_py.cli.solve import solve
 from plans_py.cli.train import train
@@ -32,12 +33,13 @@ def cli() -> None:
       plans solve      synthesize one program per specs entry (filter x sketch ladder)
       plans evaluate   execution / program / sequence accuracy of solutions
       plans compare    several results.json side by side
+      plans reproduce  all of the above from one config, ending in the paper's tables
     """
 
 
 generate.add_command(vizdoom)
 generate.add_command(vizdoom_ifelse)
-for command in (generate, show, train, infer, solve, evaluate, compare):
+for command in (generate, show, train, infer, solve, evaluate, compare, reproduce):
     cli.add_command(command)
 
 

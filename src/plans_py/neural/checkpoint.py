@@ -65,3 +65,10 @@ def check_compatible(path: Path, state: dict, shapes: Shapes, arch: str | None =
                 f"{path}: checkpoint was trained on data with {field}={getattr(saved, field)}, "
                 f"the dataset has {field}={getattr(shapes, field)}"
             )
+
+
+def checkpoint_step(run_dir: Path) -> int | None:
+    """The training step of RUN_DIR's checkpoint, or None when there is none yet."""
+    if not (Path(run_dir) / CHECKPOINT).exists():
+        return None
+    return int(load_checkpoint(run_dir)["step"])

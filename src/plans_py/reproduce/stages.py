@@ -1,0 +1,177 @@
+"""The stages of `plans reproduce`, each one `plans` command with a file it must leave behind.
+
+A stage is skipped when its output is complete; every command it runs is itself resumable and writes
+atomically, so an interrupted run re-run with the same config finishes the same way. Layout of RUN_DIR:
+
+    config.toml                      copy of the config (a different config in the same RUN_DIR is refused)
+    dataset/                         plans generate
+    models/seed_S/                   plans train            (one per seed)
+    specs/oracle_kK.h5               plans infer --oracle   (ground truth: the ceiling)
+    specs/seed_S_kK.h5               plans infer            (one per seed and k)
+    solutions/SPECS_FILTER.jsonl     plans solve            (one per specs file and filter)
+    results/SPECS_FILTER.json        plans evaluate
+    results.json, report.md, plots/  the report
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from plans_py.reproduce.config import ConfigError, ExperimentConfig
+
+GENERATE_COMMANDS = {"karel": "karel", "vizdoom": "vizdoom", "vizdoom-ifelse": "vizdoom-ifelse"}
+
+
+@dataclass(frozen=True)
+class Stage:
+    name: str
+    output: Path
+    command: tuple[str, ...]
+    complete: Callable[[], bool]
+
+
+@dataclass(frozen=True)
+class SolveRun:
+    """One (specs, filter) combination, i.e. one cell of the paper's tables."""
+
+    specs_name: str  # "oracle_k10" or "seed_0_k10"
+    source: str  # "oracle" or "network"
+    seed: int | None
+    k: int
+    filter: str
+
+    @property
+    def name(self) -> str:
+        return f"{self.specs_name}_{self.filter}"
+
+
+def plans_command(*args: str) -> tuple[str, ...]:
+    return (sys.executable, "-m", "plans_py", *args)
+
+
+def _solutions_complete(solutions: Path) -> bool:
+    """`plans solve` adds the outcome counts to its meta file once every program is done."""
+    meta = solutions.with_name(solutions.name + ".meta.json")
+    if not solutions.exists() or not meta.exists():
+        return False
+    try:
+        return "counts" in json.loads(meta.read_text())
+    except (OSError, json.JSONDecodeError):
+        return False
+
+
+def solve_runs(config: ExperimentConfig) -> list[SolveRun]:
+    runs = []
+    for k in config.infer_k:
+        if config.oracle:
+            # Ground-truth specs are all certain: every filter keeps every demo, so `none` is the ceiling.
+            runs.append(SolveRun(f"oracle_k{k}", "oracle", None, k, "none"))
+        for seed in config.seeds:
+            for filter_mode in config.filters:
+                runs.append(SolveRun(f"seed_{seed}_k{k}", "network", seed, k, filter_mode))
+    return runs
+
+
+def stages(config: ExperimentConfig, run_dir: Path) -> list[Stage]:
+    dataset = run_dir / "dataset"
+    out: list[Stage] = []
+    generate = ["generate", GENERATE_COMMANDS[config.env], str(dataset), "--config", str(run_dir / "config.toml")]
+    out.append(Stage("generate", dataset, plans_command(*generate), lambda: (dataset / "generation.json").exists()))
+    for seed in config.seeds:
+        model = run_dir / "models" / f"seed_{seed}"
+        command = ["train", str(dataset), "--out", str(model), "--config", str(run_dir / "config.toml"),
+                   "--seed", str(seed), "--device", config.device]
+        steps = int(config.train.get("steps", 0)) or None
+        out.append(Stage(f"train seed {seed}", model, plans_command(*command), _train_complete(model, steps)))
+    for k in config.infer_k:
+        common = ["--split", config.infer_split, "--k", str(k)]
+        if config.oracle:
+            specs = run_dir / "specs" / f"oracle_k{k}.h5"
+            out.append(Stage(f"infer oracle k={k}", specs,
+                             plans_command("infer", str(dataset), "--oracle", *common, "--out", str(specs)),
+                             specs.exists))
+        for seed in config.seeds:
+            specs = run_dir / "specs" / f"seed_{seed}_k{k}.h5"
+            model = run_dir / "models" / f"seed_{seed}"
+            command = ["infer", str(dataset), str(model), *common, "--batch-size", str(config.infer_batch_size),
+                       "--device", config.device, "--out", str(specs)]
+            out.append(Stage(f"infer seed {seed} k={k}", specs, plans_command(*command), specs.exists))
+    # "auto" leaves the choice to `plans solve`: Rosette where installed, else Z3 (printed and recorded).
+    backend = [] if config.backend == "auto" else ["--backend", config.backend]
+    for run in solve_runs(config):
+        specs = run_dir / "specs" / f"{run.specs_name}.h5"
+        solutions = run_dir / "solutions" / f"{run.name}.jsonl"
+        command = ["solve", str(specs), "--filter", run.filter, *backend, "--profile", config.profile,
+                   "--workers", str(config.solve_workers), "--timeout", str(config.timeout), "--out", str(solutions)]
+        out.append(Stage(f"solve {run.name}", solutions, plans_command(*command),
+                         lambda s=solutions: _solutions_complete(s)))
+        results = run_dir / "results" / f"{run.name}.json"
+        command = ["evaluate", str(dataset), str(solutions), "--split", config.infer_split, "--out", str(results)]
+        out.append(Stage(f"evaluate {run.name}", results, plans_command(*command), results.exists))
+    return out
+
+
+def _train_complete(model: Path, steps: int | None) -> Callable[[], bool]:
+    """Training is complete when the checkpoint has reached the config's number of steps."""
+
+    def complete() -> bool:
+        from plans_py.neural.checkpoint import checkpoint_step
+
+        step = checkpoint_step(model)
+        return step is not None and steps is not None and step >= steps
+
+    return complete
+
+
+def prepare_run_dir(config: ExperimentConfig, run_dir: Path) -> None:
+    """Create RUN_DIR with a copy of the config; refuse a RUN_DIR made from another config."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    copy = run_dir / "config.toml"
+    text = config.path.read_text()
+    if copy.exists() and copy.read_text() != text:
+        raise ConfigError(
+            f"{run_dir} was made with another config ({copy} differs from {config.path}); "
+            "use a new --out directory, or delete the old one"
+        )
+    if not copy.exists():
+        tmp = copy.with_suffix(".tmp")
+        tmp.write_text(text)
+        tmp.replace(copy)
+
+
+def run_stages(
+    stage_list: list[Stage], echo: Callable[[str], None], record: Callable[[str, float], None]
+) -> None:
+    """Run every stage that is not complete yet; `record(name, seconds)` gets each run's wall time."""
+    for number, stage in enumerate(stage_list, 1):
+        prefix = f"[{number}/{len(stage_list)}] {stage.name}"
+        if stage.complete():
+            echo(f"{prefix}: done already ({stage.output})")
+            continue
+        echo(f"{prefix}: plans {' '.join(stage.command[3:])}")
+        start = time.perf_counter()
+        result = subprocess.run(stage.command)
+        record(stage.name, time.perf_counter() - start)
+        if result.returncode != 0:
+            raise StageFailed(f"stage '{stage.name}' failed (exit code {result.returncode}); fix the cause and "
+                              "re-run the same command to continue from this stage")
+
+
+class StageFailed(RuntimeError):
+    pass
+
+
+def clean_incomplete(run_dir: Path) -> None:
+    """Remove leftovers that only a crash leaves (temporary files of atomic writes)."""
+    for tmp in run_dir.rglob(".*.tmp"):
+        if tmp.is_dir():
+            shutil.rmtree(tmp, ignore_errors=True)
+        else:
+            tmp.unlink(missing_ok=True)
