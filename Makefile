@@ -31,9 +31,9 @@ reproduce: $(STAMP)
 	$(VENV)/bin/plans reproduce --config configs/vizdoom-ifelse-paper.toml --out runs/vizdoom-ifelse-paper
 
 # README's results section from a finished run's report (never typed by hand).
-RUN ?= runs/karel-quick
+RUNS ?= runs/karel-quick runs/karel-oracle
 readme-results: $(STAMP)
-	$(PY) -m plans_py.reproduce.readme $(RUN) README.md
+	$(PY) -m plans_py.reproduce.readme README.md $(RUNS)
 
 benchmarks: $(STAMP)
 	$(PY) benchmarks/generate.py

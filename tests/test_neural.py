@@ -182,7 +182,7 @@ def test_cli_shows_one_line(dataset, tmp_path):
 def test_configs_read_only_the_train_table(tmp_path):
     quick = read_config(ROOT / "configs" / "karel-quick.toml")
     paper = read_config(ROOT / "configs" / "karel-paper.toml")
-    assert quick.arch == "aligned" and paper == TrainConfig(log_every=100)
+    assert quick.arch == "aligned" and paper == TrainConfig(log_every=100, device="cuda")
     for name in ("vizdoom-paper.toml", "vizdoom-ifelse-paper.toml"):
         config = read_config(ROOT / "configs" / name)
         assert (config.k, config.batch_size) == (25, 8)

@@ -54,19 +54,20 @@ def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, spli
 
 
 class _bar:
-    """A progress bar whose total is learnt on the first callback (the split size is read inside)."""
+    """A progress bar fed `(done)` by the oracle or `(done, total)` by the network (the split size is
+    read inside them)."""
 
     def __enter__(self):
         self.bar = None
         return self
 
-    def __call__(self, done: int) -> None:
+    def __call__(self, done: int, total: int | None = None) -> None:
         if self.bar is None:
             import sys
 
             from tqdm import tqdm
 
-            self.bar = tqdm(desc="infer", unit="prog", file=sys.stderr, dynamic_ncols=True)
+            self.bar = tqdm(total=total, desc="infer", unit="prog", file=sys.stderr, dynamic_ncols=True)
         self.bar.update(done - self.bar.n)
 
     def __exit__(self, *exc) -> None:

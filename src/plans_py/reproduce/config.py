@@ -78,8 +78,11 @@ def load_config(path: str | Path) -> ExperimentConfig:
     env = experiment.get("env", "karel")
     _expect(path, "experiment", "env", env, env in ENVS, f"one of {ENVS}")
     seeds = experiment.get("seeds", [0])
+    # An empty list trains no network: an oracle-only experiment (the ceiling of the pipeline).
     _expect(path, "experiment", "seeds", seeds,
-            isinstance(seeds, list) and seeds and all(isinstance(s, int) for s in seeds), "a list of integers")
+            isinstance(seeds, list) and all(isinstance(s, int) for s in seeds), "a list of integers")
+    if not seeds and not infer.get("oracle", True):
+        raise ConfigError(f"{path}: [experiment] seeds = [] trains no network, so [infer] oracle must be true")
     ks = infer.get("k", [10])
     ks = [ks] if isinstance(ks, int) else ks
     _expect(path, "infer", "k", ks, isinstance(ks, list) and ks and all(isinstance(k, int) and k > 0 for k in ks),

@@ -1,6 +1,6 @@
 """Put a finished run's headline table into README.md, between the results markers.
 
-    python -m plans_py.reproduce.readme RUN_DIR [README.md]     (make readme-results RUN=RUN_DIR)
+    python -m plans_py.reproduce.readme README.md RUN_DIR...     (make readme-results RUNS="RUN_DIR ...")
 
 The README's results section is therefore produced from a report, never typed by hand.
 """
@@ -45,16 +45,17 @@ def results_section(run_dir: Path) -> str:
     return "\n".join(lines)
 
 
-def update_readme(run_dir: Path, readme: Path) -> None:
+def update_readme(readme: Path, run_dirs: list[Path]) -> None:
     text = readme.read_text()
     if BEGIN not in text or END not in text:
         raise ValueError(f"{readme}: the markers {BEGIN!r} and {END!r} are missing")
     head, rest = text.split(BEGIN, 1)
     _, tail = rest.split(END, 1)
-    write_text_atomic(readme, f"{head}{BEGIN}\n{results_section(run_dir)}{END}{tail}")
+    sections = "\n".join(results_section(run_dir) for run_dir in run_dirs)
+    write_text_atomic(readme, f"{head}{BEGIN}\n{sections}{END}{tail}")
 
 
 if __name__ == "__main__":
-    if len(sys.argv) not in (2, 3):
+    if len(sys.argv) < 3:
         sys.exit(__doc__)
-    update_readme(Path(sys.argv[1]), Path(sys.argv[2] if len(sys.argv) == 3 else "README.md"))
+    update_readme(Path(sys.argv[1]), [Path(arg) for arg in sys.argv[2:]])

@@ -164,8 +164,8 @@ def run_stages(
                               "re-run the same command to continue from this stage")
 
 
-class StageFailed(RuntimeError):
-    pass
+class StageFailed(ValueError):
+    """A stage's command failed; its own output above says why. Shown as one line by the CLI."""
 
 
 def clean_incomplete(run_dir: Path) -> None:
