@@ -183,15 +183,20 @@ def plot_histograms(data: dict[str, list[float]], xlabel: str, title: str, path:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4))
+    drawn = False
     for label, values in data.items():
         if values:
             ax.hist(values, bins=30, alpha=0.5, label=f"{label} (n={len(values)})")
-    if log:
-        ax.set_yscale("log")
+            drawn = True
+    if drawn:
+        ax.legend(fontsize=8)
+        if log:
+            ax.set_yscale("log")
+    else:
+        ax.text(0.5, 0.5, "no data in this run", ha="center", va="center", transform=ax.transAxes)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("programs")
     ax.set_title(title)
-    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
