@@ -152,7 +152,7 @@ def test_partial_run_with_other_settings_is_refused(tmp_path, monkeypatch):
 
 
 def test_parallel_mode_gives_distinct_valid_programs(tmp_path, monkeypatch):
-    monkeypatch.setattr(karel_dataset, "SHARD_SIZE", 15)
+    monkeypatch.setattr(karel_dataset, "PARALLEL_SHARD_SIZE", 15)
     out = tmp_path / "par"
     generate_dataset(out, SMALL, workers=2)
     with Dataset(out) as dataset:

@@ -34,6 +34,9 @@ from plans_py.files import atomic_path, write_json_atomic, write_text_atomic
 from plans_py.provenance import provenance
 
 SHARD_SIZE = 500
+# Parallel shards are smaller: shards are generated independently, so a small shard wastes less work
+# at the end of a run (the last shards still running are not needed).
+PARALLEL_SHARD_SIZE = 100
 PARTIAL_DIR = ".partial"
 CHECKPOINT = "checkpoint.json"
 STREAMS = "streams.npz"
@@ -120,7 +123,7 @@ def _parallel_shard(config: KarelDatasetConfig, shard: int, path: Path) -> Shard
     streams = GeneratorStreams(
         *(WordStream(np.random.RandomState([config.seed, shard, stream])) for stream in range(3))
     )
-    size = min(SHARD_SIZE, config.num_total)
+    size = min(PARALLEL_SHARD_SIZE, config.num_total)
     shard_config = _with_total(config, size)
     return write_shard(path, list(generate(shard_config, streams)))
 
@@ -265,34 +268,33 @@ def _run_sequential(partial: Path, config: KarelDatasetConfig, checkpoint: dict,
 
 
 def _run_parallel(partial: Path, config: KarelDatasetConfig, checkpoint: dict, workers: int, progress) -> None:
-    def distinct_programs() -> int:
-        seen: set[str] = set()
-        for name in checkpoint["shards"]:
-            seen.update(read_shard_summary(partial / name).codes)
-        return len(seen)
-
-    have = distinct_programs()
+    """Keep `workers` shards in flight; record finished shards in shard order (so that the merge, and
+    hence the dataset, does not depend on timing) until they hold enough distinct programs."""
+    seen: set[str] = set()
+    for name in checkpoint["shards"]:
+        seen.update(read_shard_summary(partial / name).codes)
     if progress:
-        progress(min(have, config.num_total))
+        progress(min(len(seen), config.num_total))
     next_shard = 1 + max((int(n[6:11]) for n in checkpoint["shards"]), default=-1)
-    with concurrent.futures.ProcessPoolExecutor(workers) as pool:
-        while have < config.num_total:
-            missing = config.num_total - have
-            count = max(1, -(-missing // SHARD_SIZE))
-            shards = range(next_shard, next_shard + count)
-            futures = {
-                shard: pool.submit(_parallel_shard, config, shard, partial / f"shard_{shard:05d}.h5")
-                for shard in shards
-            }
-            for shard in shards:  # record in shard order so that the merge order is reproducible
-                futures[shard].result()
-                checkpoint["shards"].append(f"shard_{shard:05d}.h5")
-                checkpoint["programs"] = distinct_programs()
-                _save_checkpoint(partial, checkpoint, stream_state=None)
-                if progress:
-                    progress(min(checkpoint["programs"], config.num_total))
-            next_shard += count
-            have = checkpoint["programs"]
+    pool = concurrent.futures.ProcessPoolExecutor(workers)
+    in_flight: dict[int, concurrent.futures.Future] = {}
+    try:
+        while len(seen) < config.num_total:
+            while len(in_flight) < workers:
+                path = partial / f"shard_{next_shard:05d}.h5"
+                in_flight[next_shard] = pool.submit(_parallel_shard, config, next_shard, path)
+                next_shard += 1
+            shard = min(in_flight)
+            summary = in_flight.pop(shard).result()
+            seen.update(summary.codes)
+            checkpoint["shards"].append(f"shard_{shard:05d}.h5")
+            checkpoint["programs"] = len(seen)
+            _save_checkpoint(partial, checkpoint, stream_state=None)
+            if progress:
+                progress(min(len(seen), config.num_total))
+    finally:
+        # Shards still running are not needed (or the run was interrupted): their files are strays.
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _merge(out_dir: Path, partial: Path, config: KarelDatasetConfig, checkpoint: dict, settings: dict) -> None:
