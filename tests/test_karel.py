@@ -18,6 +18,7 @@ from plans_py.envs.karel import (
     perceive,
     render_text,
     rollout,
+    rollout_tensors,
     transition,
 )
 
@@ -114,3 +115,29 @@ def test_state_invariants_are_checked():
 def test_text_rendering():
     text = render_text(room(row=2, col=2, facing=WEST, markers={(1, 1): 1}))
     assert text.splitlines() == ["#####", "#o..#", "#.<.#", "#...#", "#####"]
+
+
+def test_rollout_tensors_agree_with_snapshots_on_generated_demos():
+    """The in-place tensor rollout used to write datasets equals to_tensor/perceive of every state."""
+    from plans_py.data.defaults import KarelDatasetConfig
+    from plans_py.data.karel_generator import GeneratorStreams, generate
+
+    programs = list(generate(KarelDatasetConfig(num_train=60, num_test=0, num_val=0), GeneratorStreams.from_seed(5)))
+    demos = [demo for program in programs for demo in program.seen + program.unseen]
+    marker_actions = 0
+    for demo in demos:
+        grids, perceptions = rollout_tensors(demo.initial, demo.actions)
+        states = rollout(demo.initial, demo.actions)
+        assert grids.shape[0] == perceptions.shape[0] == len(states)
+        for t, state in enumerate(states):
+            assert np.array_equal(grids[t], state.to_tensor())
+            assert tuple(perceptions[t]) == perceive(state)
+        marker_actions += sum(a in (PICK_MARKER, PUT_MARKER) for a in demo.actions)
+    assert len(demos) == 900 and marker_actions > 100
+
+
+def test_rollout_tensors_in_no_error_mode():
+    state = room(row=1, col=1, facing=NORTH)
+    grids, _ = rollout_tensors(state, [MOVE, PICK_MARKER, PUT_MARKER], make_error=False)
+    for grid, expected in zip(grids, rollout(state, [MOVE, PICK_MARKER, PUT_MARKER], make_error=False), strict=True):
+        assert np.array_equal(grid, expected.to_tensor())

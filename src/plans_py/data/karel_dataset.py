@@ -29,7 +29,7 @@ from plans_py.data.karel_generator import Demo, GeneratedProgram, GeneratorStrea
 from plans_py.data.numpy_draws import WordStream
 from plans_py.dsl.syntax import parse, to_ids
 from plans_py.dsl.vocab import KAREL
-from plans_py.envs.karel import perceive, rollout
+from plans_py.envs.karel import rollout_tensors
 from plans_py.files import atomic_path, write_json_atomic, write_text_atomic
 from plans_py.provenance import provenance
 
@@ -55,9 +55,7 @@ def demo_arrays(demos: Sequence[Demo]) -> dict[str, np.ndarray]:
     per = np.zeros((len(demos), longest, KAREL.num_perceptions), dtype=bool)
     a_h = np.zeros((len(demos), longest - 1), dtype=np.int8)
     for i, demo in enumerate(demos):
-        for t, state in enumerate(rollout(demo.initial, demo.actions)):
-            s_h[i, t] = state.to_tensor()
-            per[i, t] = perceive(state)
+        s_h[i, : demo.num_states], per[i, : demo.num_states] = rollout_tensors(demo.initial, demo.actions)
         a_h[i, : len(demo.actions)] = demo.actions
     s_h_len = np.array([demo.num_states for demo in demos], dtype=np.int16)
     return {"s_h": s_h, "s_h_len": s_h_len, "a_h": a_h, "a_h_len": s_h_len - 1, "per": per}
@@ -141,8 +139,8 @@ class GenerationMismatch(ValueError):
     """OUT_DIR holds a partial run made with other settings."""
 
 
-def _checkpoint_settings(config: KarelDatasetConfig, workers: int) -> dict:
-    return {"config": asdict(config), "mode": "bit-exact" if workers == 1 else "parallel"}
+def _checkpoint_settings(config: KarelDatasetConfig, independent_shards: bool) -> dict:
+    return {"config": asdict(config), "mode": "parallel" if independent_shards else "bit-exact"}
 
 
 def generate_dataset(
@@ -150,16 +148,21 @@ def generate_dataset(
     config: KarelDatasetConfig,
     workers: int = 1,
     progress: Callable[[int], None] | None = None,
+    independent_shards: bool | None = None,
 ) -> Path:
     """Generate (or finish generating) a dataset into `out_dir`; returns the data file path.
 
-    `progress(n)` is called with the number of programs completed so far.
+    `progress(n)` is called with the number of programs completed so far. `independent_shards`
+    (default: workers > 1) picks the parallel mode's per-shard streams; asking for it with one
+    worker measures that mode's scaling (benchmarks/generate.py).
     """
     out_dir = Path(out_dir)
     data_path = out_dir / DATA_FILE
     info_path = out_dir / GENERATION_INFO
     partial = out_dir / PARTIAL_DIR
-    settings = _checkpoint_settings(config, workers)
+    if independent_shards is None:
+        independent_shards = workers > 1
+    settings = _checkpoint_settings(config, independent_shards)
     if info_path.exists() and data_path.exists():
         done = json.loads(info_path.read_text())
         if done.get("settings") != settings:
@@ -193,7 +196,7 @@ def generate_dataset(
     for stray in partial.glob("shard_*.h5"):
         if stray.name not in known:
             stray.unlink()
-    if workers == 1:
+    if not independent_shards:
         _run_sequential(partial, config, checkpoint, progress)
     else:
         _run_parallel(partial, config, checkpoint, workers, progress)

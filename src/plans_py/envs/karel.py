@@ -215,6 +215,30 @@ def rollout(state: KarelState, actions, make_error: bool = True) -> list[KarelSt
     return states
 
 
+
+def rollout_tensors(state: KarelState, actions, make_error: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """The [n + 1, H, W, 16] tensors and [n + 1, 5] perception vectors of the states an action sequence
+    visits: `rollout` + `to_tensor` + `perceive`, but the tensor is updated in place where an action
+    changes it (the agent's cell, its marker count) instead of being rebuilt from a snapshot per step,
+    which makes writing datasets several times faster (tests/test_karel.py checks they agree)."""
+    world = KarelWorld.from_state(state, make_error)
+    grid = state.to_tensor()
+    grids = np.empty((len(actions) + 1, *grid.shape), dtype=bool)
+    perceptions = np.empty((len(actions) + 1, KAREL.num_perceptions), dtype=bool)
+    for t in range(len(actions) + 1):
+        grids[t] = grid
+        perceptions[t] = world.perception_vector()
+        if t == len(actions):
+            break
+        row, col, facing, action = world.row, world.col, world.facing, int(actions[t])
+        world.act(action)
+        grid[row, col, facing] = False
+        grid[world.row, world.col, world.facing] = True
+        if action in (PICK_MARKER, PUT_MARKER):  # the count under the agent may have changed
+            grid[row, col, MARKER_CHANNEL_0:] = False
+            grid[row, col, MARKER_CHANNEL_0 + world.count(row * world.width + col)] = True
+    return grids, perceptions
+
 # -- text rendering (karel_util.state2symbol) ---------------------------------------------------------
 
 AGENT_SYMBOLS = "^>v<"
