@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from plans_py.data import karel_dataset
-from plans_py.data.dataset import Dataset, DatasetError, split_ids
+from plans_py.data.dataset import ID_FILE, Dataset, DatasetError, split_ids
 from plans_py.data.defaults import KarelDatasetConfig
 from plans_py.data.karel_dataset import GenerationMismatch, generate_dataset
 from plans_py.data.loader import IGNORE, make_example
@@ -162,6 +162,16 @@ def test_parallel_mode_gives_distinct_valid_programs(tmp_path, monkeypatch):
         program = parse(record.program.tolist(), KAREL)
         assert consistent(program, KAREL, record.seen.demo_actions(0), record.seen.demo_perceptions(0))
 
+
+
+def test_parallel_mode_does_not_depend_on_the_number_of_workers(tmp_path, monkeypatch):
+    monkeypatch.setattr(karel_dataset, "PARALLEL_SHARD_SIZE", 15)
+    generate_dataset(tmp_path / "two", SMALL, workers=2)
+    generate_dataset(tmp_path / "one", SMALL, workers=1, independent_shards=True)
+    assert (tmp_path / "one" / ID_FILE).read_text() == (tmp_path / "two" / ID_FILE).read_text()
+    with Dataset(tmp_path / "one") as one, Dataset(tmp_path / "two") as two:
+        for program_id in one.ids[::7]:
+            assert np.array_equal(one.record(program_id).seen.states, two.record(program_id).seen.states)
 
 def test_training_example_puts_the_end_token_at_each_demos_own_length(tiny_dataset):
     with Dataset(tiny_dataset) as dataset:
