@@ -95,6 +95,23 @@ def test_padded_frames_do_not_change_anything(dataset):
         assert torch.allclose(clean_loss, noisy_loss), arch
 
 
+
+def test_aligned_decodes_each_demo_as_it_would_alone(dataset):
+    """The aligned heads run on packed real frames: a demo's outputs must not depend on its batch."""
+    split = load_split(dataset, "train", k=K, limit=4)
+    frames, lengths, _, _ = to_device(split, np.arange(4), torch.device("cpu"))
+    torch.manual_seed(0)
+    model = build_model("aligned", split.shapes).eval()
+    batch = model.decode(frames, lengths)
+    assert len(set(lengths.tolist())) > 1  # the batch is padded for some demo
+    for i in range(len(lengths)):
+        alone = model.decode(frames[i : i + 1, : lengths[i]], lengths[i : i + 1])
+        n = int(lengths[i])
+        assert torch.equal(alone.actions[0], batch.actions[i])
+        assert torch.allclose(alone.action_conf[0], batch.action_conf[i], atol=1e-5)
+        assert torch.equal(alone.perceptions[0, :n], batch.perceptions[i, :n])
+        assert torch.allclose(alone.perception_conf[0], batch.perception_conf[i], atol=1e-5)
+
 def ground_truth_prediction(split, rows) -> tuple[Prediction, tuple]:
     frames, lengths, actions, percepts = to_device(split, rows, torch.device("cpu"))
     n = lengths - 1

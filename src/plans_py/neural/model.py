@@ -88,28 +88,29 @@ class FrameEncoder(nn.Module):
         self.out_dim = sizes[-1]
         self.all_layers_dim = sum(size for size in sizes[:-1] if size <= ALIGNED_MAX_LAYER_FEATURES) + sizes[-1]
 
-    def forward(self, frames: torch.Tensor, lengths: torch.Tensor, all_layers: bool = False) -> torch.Tensor:
-        """[N, T, H, W, C] -> [N, T, F]; only frames t < length are encoded (and seen by batch norm).
-
-        With `all_layers`, the flattened outputs (after batch norm) of the last layer and of every
-        earlier one at most ALIGNED_MAX_LAYER_FEATURES wide are concatenated: early layers keep the
-        spatial detail that the last one compresses away."""
+    def forward(self, frames: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+        """[N, T, H, W, C] -> [N, T, F]; only frames t < length are encoded (and seen by batch norm)."""
         n, t = frames.shape[:2]
-        valid = torch.arange(t, device=frames.device)[None, :] < lengths[:, None]
-        x = frames[valid].permute(0, 3, 1, 2)
-        if all_layers:
-            outputs = []
-            for index, layer in enumerate(self.net):
-                x = layer(x)
-                last = index == len(self.net) - 1
-                if isinstance(layer, nn.BatchNorm2d) and (last or x[0].numel() <= ALIGNED_MAX_LAYER_FEATURES):
-                    outputs.append(x.flatten(1))
-            encoded = torch.cat(outputs, dim=1)
-        else:
-            encoded = self.net(x).flatten(1)
+        valid = valid_mask(lengths, t)
+        encoded = self.net(frames[valid].permute(0, 3, 1, 2)).flatten(1)
         out = encoded.new_zeros(n, t, encoded.shape[1])
         out[valid] = encoded
         return out
+
+    def encode_valid(self, frames: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+        """[N, T, H, W, C] -> [M, all_layers_dim] for the M real frames, in (demo, time) order.
+
+        The flattened outputs (after batch norm) of the last layer and of every earlier one at most
+        ALIGNED_MAX_LAYER_FEATURES wide, concatenated: early layers keep the spatial detail that the
+        last one compresses away."""
+        x = frames[valid_mask(lengths, frames.shape[1])].permute(0, 3, 1, 2)
+        outputs = []
+        for index, layer in enumerate(self.net):
+            x = layer(x)
+            last = index == len(self.net) - 1
+            if isinstance(layer, nn.BatchNorm2d) and (last or x[0].numel() <= ALIGNED_MAX_LAYER_FEATURES):
+                outputs.append(x.flatten(1))
+        return torch.cat(outputs, dim=1)
 
 
 def valid_mask(lengths: torch.Tensor, steps: int) -> torch.Tensor:
@@ -319,11 +320,20 @@ class AlignedModel(nn.Module):
 
     def _logits(self, frames, lengths):
         steps = int(lengths.max())
-        features = self.cnn(frames[:, :steps], lengths, all_layers=True)
-        pairs = torch.cat([features[:, :-1], features[:, 1:]], dim=-1)  # [N, steps - 1, 2F]
-        action_logits = self.action_head(pairs)
-        perception_logits = self.perception_head(features).unflatten(-1, (self.shapes.num_perceptions, 2))
-        return steps, action_logits, perception_logits
+        # Everything runs on the M real frames only, packed in (demo, time) order: a batch is padded to
+        # its longest demo, about twice the mean length. Padded positions get zero logits, read by nothing.
+        features = self.cnn.encode_valid(frames[:, :steps], lengths)  # [M, F]
+        in_frames = valid_mask(lengths, steps)
+        perception_logits = features.new_zeros(*in_frames.shape, 2 * self.shapes.num_perceptions)
+        perception_logits[in_frames] = self.perception_head(features)
+        # Frame t of demo i is packed at first[i] + t; pair (t, t + 1) exists for t < length - 1.
+        in_pairs = valid_mask(lengths - 1, steps - 1)
+        demo, time = in_pairs.nonzero(as_tuple=True)
+        current = (torch.cumsum(lengths, 0) - lengths)[demo] + time
+        pairs = torch.cat([features[current], features[current + 1]], dim=1)
+        action_logits = features.new_zeros(*in_pairs.shape, self.shapes.num_actions)
+        action_logits[in_pairs] = self.action_head(pairs)
+        return steps, action_logits, perception_logits.unflatten(-1, (self.shapes.num_perceptions, 2))
 
     def losses(self, frames, lengths, action_targets, perception_targets) -> Losses:
         steps, action_logits, perception_logits = self._logits(frames, lengths)
