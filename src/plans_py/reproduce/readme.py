@@ -26,6 +26,8 @@ PUBLISHED_FILES = ("report.md", "results.json", "timing.json", "config.toml")
 def publish(run_dir: Path, docs: Path) -> Path:
     """Copy a run's report and plots to docs/results/NAME (NAME = the run directory's name)."""
     target = docs / "results" / run_dir.name
+    if target.resolve() == run_dir.resolve():  # an already published run: nothing to copy
+        return target
     if target.exists():
         shutil.rmtree(target)
     (target / "plots").mkdir(parents=True)
