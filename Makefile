@@ -30,8 +30,9 @@ reproduce: $(STAMP)
 	$(VENV)/bin/plans reproduce --config configs/vizdoom-paper.toml --out runs/vizdoom-paper
 	$(VENV)/bin/plans reproduce --config configs/vizdoom-ifelse-paper.toml --out runs/vizdoom-ifelse-paper
 
-# README's results section from a finished run's report (never typed by hand).
-RUNS ?= runs/karel-quick runs/karel-oracle
+# README's results section from a finished run's report (never typed by hand). The karel-oracle run
+# (full test split, ~30 min) is taken from its published copy unless RUNS names a fresh one.
+RUNS ?= runs/karel-quick docs/results/karel-oracle
 readme-results: $(STAMP)
 	$(PY) -m plans_py.reproduce.readme README.md $(RUNS)
 
