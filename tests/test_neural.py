@@ -207,3 +207,22 @@ def test_configs_read_only_the_train_table(tmp_path):
     bad.write_text("[solve]\nbackend = 'z3'\n[train]\nstep = 3\n")
     with pytest.raises(TrainConfigError, match="unknown key 'step'"):
         read_config(bad)
+
+
+def test_a_split_too_large_for_memory_is_read_per_batch(dataset, tmp_path, monkeypatch):
+    whole = load_split(dataset, "train", k=K)
+    lazy = load_split(dataset, "train", k=K, lazy=True)
+    assert not isinstance(lazy.states, np.ndarray)
+    rows = np.array([5, 0, 17, 5])
+    assert np.array_equal(lazy.frames(rows), whole.frames(rows))
+    for name in ("lengths", "action_targets", "perception_targets"):
+        assert np.array_equal(getattr(lazy, name), getattr(whole, name)), name
+    # Training picks the lazy reader by itself when the frames exceed the limit, with the same result.
+    monkeypatch.setattr("plans_py.neural.data.IN_MEMORY_FRAMES_LIMIT", 1000)
+    assert not isinstance(load_split(dataset, "train", k=K).states, np.ndarray)
+    train(dataset, tmp_path / "lazy", tiny("aligned", 4))
+    monkeypatch.setattr("plans_py.neural.data.IN_MEMORY_FRAMES_LIMIT", 2**40)
+    train(dataset, tmp_path / "memory", tiny("aligned", 4))
+    a, b = load_checkpoint(tmp_path / "lazy"), load_checkpoint(tmp_path / "memory")
+    for name, tensor in a["model"].items():
+        assert torch.equal(tensor, b["model"][name]), name

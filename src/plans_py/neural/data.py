@@ -1,8 +1,11 @@
-"""A dataset split held in memory as padded arrays, and the sizes the networks read off it.
+"""A dataset split as padded arrays, and the sizes the networks read off it.
 
 Reading HDF5 for every training step is slow, so a split is read once (via `data.loader`, which
 applies the end-token fix) into a few numpy arrays. Frames keep their stored dtype (Karel: bool
-grids, ViZDoom: int16 pixels) to stay small and are cast to float32 per batch.
+grids, ViZDoom: int16 pixels) to stay small and are cast to float32 per batch. A split whose frames
+would not fit in IN_MEMORY_FRAMES_LIMIT bytes (the paper's ViZDoom sets: 80,000 programs x 25 demos
+of 80x80 pictures) keeps only its lengths and targets in memory and reads the frames of each batch
+from the file (`LazyFrames`).
 """
 
 from __future__ import annotations
@@ -15,6 +18,9 @@ import numpy as np
 
 from plans_py.data.dataset import Dataset, DatasetError
 from plans_py.data.loader import IGNORE, make_example
+
+# Frames of one split above this many bytes (as held: Karel bit-packed, ViZDoom int16) are read per batch.
+IN_MEMORY_FRAMES_LIMIT = 4 * 2**30
 
 
 @dataclass(frozen=True)
@@ -45,10 +51,13 @@ class SplitArrays:
     ids: tuple[str, ...]
     # [N, k, T, H, W, C] in the stored dtype, zero after each demo's end; boolean grids (Karel) are kept
     # bit-packed along the channels ([..., ceil(C / 8)] uint8, 8x smaller: 25k Karel programs take 0.6 GB).
-    states: np.ndarray
+    # Or, for a split too large for memory, a LazyFrames that reads the rows asked for from the file.
+    states: np.ndarray | LazyFrames
     lengths: np.ndarray  # [N, k] int64 number of states
-    action_targets: np.ndarray  # [N, k, T] int64: actions, <e> at n, IGNORE after
-    perception_targets: np.ndarray  # [N, k, T, P] int64 0/1, IGNORE after the last state
+    # Targets are int8 in memory (8x smaller than int64: 80,000 ViZDoom programs would need GBs) and
+    # widened per batch (train.to_device).
+    action_targets: np.ndarray  # [N, k, T] int8: actions, <e> at n, IGNORE after
+    perception_targets: np.ndarray  # [N, k, T, P] int8 0/1, IGNORE after the last state
     shapes: Shapes
 
     def __len__(self) -> int:
@@ -70,6 +79,36 @@ class SplitArrays:
         return selected.astype(np.float32)
 
 
+class LazyFrames:
+    """`frames[rows]` -> [len(rows), k, T, H, W, C] in the stored dtype, read from data.hdf5 when asked.
+
+    The file is opened on first use and stays open; padded steps are zero, as in memory."""
+
+    def __init__(self, directory: Path, ids: tuple[str, ...], lengths: np.ndarray, shapes: Shapes, dtype) -> None:
+        self.directory, self.ids, self.lengths, self.frame, self.dtype = directory, ids, lengths, shapes.frame, dtype
+        self.shape = (len(ids), lengths.shape[1], shapes.max_len, *shapes.frame)
+        self._dataset: Dataset | None = None
+
+    def __getitem__(self, rows) -> np.ndarray:
+        if self._dataset is None:
+            self._dataset = Dataset(self.directory)
+        rows = np.atleast_1d(np.asarray(rows))
+        out = np.zeros((len(rows), *self.shape[1:]), dtype=self.dtype)
+        k, steps = self.shape[1], self.shape[2]
+        for position, row in enumerate(rows):
+            program_id = self.ids[row]
+            frames = self._dataset.field(program_id, "s_h")
+            if frames.shape[2:] != self.frame or frames.shape[0] < k:
+                raise DatasetError(
+                    f"{self._dataset.path}: group {program_id!r}: field 's_h' has shape {list(frames.shape)}, "
+                    f"expected [>= {k}, T, {', '.join(map(str, self.frame))}]"
+                )
+            for demo in range(k):
+                n = int(self.lengths[row, demo])
+                out[position, demo, :n] = frames[demo, : min(n, steps)]
+        return out
+
+
 def dataset_shapes(dataset: Dataset) -> Shapes:
     """Sizes read off the dataset's metadata and its first program (as the original trainer did)."""
     ids = dataset.ids
@@ -89,9 +128,12 @@ def dataset_shapes(dataset: Dataset) -> Shapes:
 
 def load_split(
     dataset_dir: str | Path, split: str, k: int | None = None, limit: int | None = None,
-    progress: Callable[[int, int], None] | None = None,
+    progress: Callable[[int, int], None] | None = None, lazy: bool | None = None,
 ) -> SplitArrays:
-    """Read `split` (its first `limit` programs, all if None) with k seen demos each (all if None)."""
+    """Read `split` (its first `limit` programs, all if None) with k seen demos each (all if None).
+
+    `lazy` (default: only when the frames would take more than IN_MEMORY_FRAMES_LIMIT bytes) leaves
+    the frames in the file, to be read per batch."""
     with Dataset(dataset_dir) as dataset:
         shapes = dataset_shapes(dataset)
         ids = dataset.split(split)[:limit] if limit is not None else dataset.split(split)
@@ -101,31 +143,46 @@ def load_split(
         if not 1 <= k <= dataset.num_seen:
             raise DatasetError(f"{dataset.path}: k={k} asked for; the dataset has {dataset.num_seen} seen demos")
         n, t, p = len(ids), shapes.max_len, shapes.num_perceptions
+        dtype = dataset.file[ids[0]]["s_h"].dtype
+        if lazy is None:
+            lazy = frames_bytes(n, k, shapes, dtype) > IN_MEMORY_FRAMES_LIMIT
         states: np.ndarray | None = None
         lengths = np.zeros((n, k), dtype=np.int64)
-        actions = np.full((n, k, t), IGNORE, dtype=np.int64)
-        percepts = np.full((n, k, t, p), IGNORE, dtype=np.int64)
+        actions = np.full((n, k, t), IGNORE, dtype=np.int8)
+        percepts = np.full((n, k, t, p), IGNORE, dtype=np.int8)
         for i, program_id in enumerate(ids):
-            record = dataset.record(program_id)
-            if record.seen.states.shape[2:] != shapes.frame:
+            record = dataset.record(program_id, with_states=not lazy)
+            if not lazy and record.seen.states.shape[2:] != shapes.frame:
                 raise DatasetError(
                     f"{dataset.path}: group {program_id!r}: field 's_h' has frames of shape "
                     f"{list(record.seen.states.shape[2:])}, expected {list(shapes.frame)}"
                 )
             example = make_example(record, k, t, shapes.num_actions)
-            frames = example.states.astype(record.seen.states.dtype)
-            if frames.dtype == np.bool_:
-                frames = np.packbits(frames, axis=-1)
-            if states is None:
-                states = np.zeros((n, *frames.shape), dtype=frames.dtype)
-            states[i] = frames
+            if not lazy:
+                frames = example.states.astype(record.seen.states.dtype)
+                if frames.dtype == np.bool_:
+                    frames = np.packbits(frames, axis=-1)
+                if states is None:
+                    states = np.zeros((n, *frames.shape), dtype=frames.dtype)
+                states[i] = frames
             lengths[i] = example.lengths
             actions[i] = example.action_targets
             percepts[i] = example.perception_targets
             if progress is not None:
                 progress(i + 1, n)
+    if lazy:
+        return SplitArrays(tuple(ids), LazyFrames(Path(dataset_dir), tuple(ids), lengths, shapes, dtype),
+                           lengths, actions, percepts, shapes)
     assert states is not None
     return SplitArrays(tuple(ids), states, lengths, actions, percepts, shapes)
+
+
+def frames_bytes(programs: int, k: int, shapes: Shapes, dtype) -> int:
+    """Bytes that the frames of `programs` programs take in memory (boolean grids bit-packed)."""
+    height, width, channels = shapes.frame
+    dtype = np.dtype(dtype)
+    per_cell = -(-channels // 8) if dtype == np.bool_ else channels * dtype.itemsize
+    return programs * k * shapes.max_len * height * width * per_cell
 
 
 def ground_truth(split: SplitArrays, program: int, demo: int) -> tuple[list[int], np.ndarray]:

@@ -106,8 +106,8 @@ def to_device(split: SplitArrays, rows: np.ndarray, device: torch.device):
     """Programs `rows` packed as len(rows) * k sequences: frames, lengths, action and perception targets."""
     frames = torch.from_numpy(split.frames(rows)).flatten(0, 1)
     lengths = torch.from_numpy(split.lengths[rows]).flatten()
-    actions = torch.from_numpy(split.action_targets[rows]).flatten(0, 1)
-    percepts = torch.from_numpy(split.perception_targets[rows]).flatten(0, 1)
+    actions = torch.from_numpy(split.action_targets[rows].astype(np.int64)).flatten(0, 1)
+    percepts = torch.from_numpy(split.perception_targets[rows].astype(np.int64)).flatten(0, 1)
     return frames.to(device), lengths.to(device), actions.to(device), percepts.to(device)
 
 
