@@ -21,7 +21,7 @@ from plans_py.neural.data import Shapes, load_split
 from plans_py.neural.infer import demo_specs, infer_specs
 from plans_py.neural.metrics import exact_demos
 from plans_py.neural.model import Prediction, build_model
-from plans_py.neural.train import TrainConfig, TrainConfigError, read_config, to_device, train
+from plans_py.neural.train import TrainConfig, TrainConfigError, lr_at, read_config, to_device, train
 from plans_py.synth.specs import Specs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -207,6 +207,17 @@ def test_configs_read_only_the_train_table(tmp_path):
     bad.write_text("[solve]\nbackend = 'z3'\n[train]\nstep = 3\n")
     with pytest.raises(TrainConfigError, match="unknown key 'step'"):
         read_config(bad)
+
+
+def test_learning_rate_is_constant_then_falls_linearly_to_zero():
+    constant = TrainConfig(steps=100, lr=2e-3)
+    assert {lr_at(constant, step) for step in range(100)} == {2e-3}
+    late = TrainConfig(steps=100, lr=1.0, lr_decay_start=0.8)
+    rates = [lr_at(late, step) for step in range(100)]
+    assert rates[:81] == [1.0] * 81 and rates[90] == pytest.approx(0.5) and rates[99] == pytest.approx(0.05)
+    assert all(a > b for a, b in zip(rates[80:], rates[81:], strict=False))
+    with pytest.raises(TrainConfigError, match="lr_decay_start"):
+        TrainConfig(lr_decay_start=1.5)
 
 
 def test_a_split_too_large_for_memory_is_read_per_batch(dataset, tmp_path, monkeypatch):

@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from plans_py.files import write_json_atomic, write_text_atomic
+from plans_py.neural.augment import AUGMENTATIONS, NUM_SYMMETRIES, augment_batch, check_augmentation
 from plans_py.neural.checkpoint import CONFIG, METRICS, CheckpointError, check_compatible, restore, save_checkpoint
 from plans_py.neural.checkpoint import load_checkpoint as read_checkpoint
 from plans_py.neural.data import SplitArrays, load_split
@@ -47,7 +48,12 @@ class TrainConfig:
     steps: int = 10000
     batch_size: int = 32  # programs per step; each brings k demonstrations
     k: int = 10
-    lr: float = 1e-3  # Adam, constant
+    lr: float = 1e-3  # Adam
+    # From this fraction of `steps` on, the learning rate falls linearly to 0 at the last step; 1.0 keeps
+    # it constant, as in the paper. (For `aligned`, a decay over the whole run measured far worse than
+    # a late one: docs/neural.md.)
+    lr_decay_start: float = 1.0
+    augment: str = "none"  # "dihedral": each Karel demo in one of the grid's 8 symmetries (neural/augment.py)
     clip_norm: float = 20.0  # global gradient-norm clipping
     checkpoint_every: int = 200
     log_every: int = 50  # metrics CSV row (training losses averaged since the last row)
@@ -62,6 +68,10 @@ class TrainConfig:
         for name in ("steps", "batch_size", "k", "checkpoint_every", "log_every", "eval_every", "eval_programs"):
             if getattr(self, name) < 1:
                 raise TrainConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not 0.0 <= self.lr_decay_start <= 1.0:
+            raise TrainConfigError(f"lr_decay_start must be within [0, 1], got {self.lr_decay_start}")
+        if self.augment not in AUGMENTATIONS:
+            raise TrainConfigError(f"augment is {self.augment!r}; expected one of {', '.join(AUGMENTATIONS)}")
         if self.device not in ("cpu", "cuda") and not self.device.startswith("cuda:"):
             raise TrainConfigError(f"device is {self.device!r}; expected cpu or cuda")
 
@@ -111,9 +121,21 @@ def to_device(split: SplitArrays, rows: np.ndarray, device: torch.device):
     return frames.to(device), lengths.to(device), actions.to(device), percepts.to(device)
 
 
-def batch_rows(seed: int, step: int, num_programs: int, batch_size: int) -> np.ndarray:
-    rng = np.random.default_rng([seed, step])
+def batch_rng(seed: int, step: int) -> np.random.Generator:
+    """The randomness of one training step (its programs, its symmetries), fixed by (seed, step)."""
+    return np.random.default_rng([seed, step])
+
+
+def batch_rows(rng: np.random.Generator, num_programs: int, batch_size: int) -> np.ndarray:
     return rng.choice(num_programs, size=batch_size, replace=num_programs < batch_size)
+
+
+def lr_at(config: TrainConfig, step: int) -> float:
+    """The learning rate of 0-based step `step`: lr until lr_decay_start * steps, then down to 0 linearly."""
+    start = config.lr_decay_start * config.steps
+    if step < start:
+        return config.lr
+    return config.lr * max(0.0, config.steps - step) / max(1.0, config.steps - start)
 
 
 def evaluate(model, split: SplitArrays, device: torch.device, batch_size: int = 32) -> dict[str, float]:
@@ -171,6 +193,10 @@ def train(
     train_split = load_split(dataset_dir, "train", k=config.k)
     val_split = load_split(dataset_dir, "val", k=config.k, limit=config.eval_programs)
     shapes = train_split.shapes
+    try:
+        check_augmentation(config.augment, shapes.env)
+    except ValueError as error:
+        raise TrainConfigError(str(error)) from None
     torch.manual_seed(config.seed)
     model = build_model(config.arch, shapes).to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
@@ -210,8 +236,14 @@ def train(
         progress(step, config.steps, {})
     try:
         while step < config.steps:
-            rows = batch_rows(config.seed, step, len(train_split), config.batch_size)
+            rng = batch_rng(config.seed, step)
+            rows = batch_rows(rng, len(train_split), config.batch_size)
             frames, lengths, actions, percepts = to_device(train_split, rows, device)
+            if config.augment == "dihedral":
+                choices = rng.integers(NUM_SYMMETRIES, size=len(lengths))
+                frames, actions, percepts = augment_batch(choices, frames, actions, percepts)
+            for group in optimizer.param_groups:
+                group["lr"] = lr_at(config, step)
             with autocast(device):
                 losses = model.losses(frames, lengths, actions, percepts)
             optimizer.zero_grad(set_to_none=True)

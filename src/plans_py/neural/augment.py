@@ -1,0 +1,135 @@
+"""Symmetry augmentation of Karel training batches: the eight rotations and reflections of the grid.
+
+Karel's rules do not care which way the grid is turned: rotating a world, together with the agent's
+facing, maps every legal step to a legal step and leaves every perception unchanged (front, left and
+right are relative to the agent). Mirroring the grid left-right also keeps the rules, but swaps left
+and right: turnLeft <-> turnRight and leftIsClear <-> rightIsClear. So each training demonstration
+can be shown in any of the 8 orientations of the square (the dihedral group D4) with its labels
+relabelled accordingly, an 8x larger training set of demonstrations that are just as real.
+
+tests/test_augment.py checks this against the environment itself: for random worlds and actions,
+perceive(T(s)) == T(perceive(s)) and transition(T(s), T(a)) == T(transition(s, a)).
+
+Frames are channels last, [..., H, W, C] with Karel's channel layout (envs/karel.py): facing
+North/East/South/West in channels 0-3. Row 0 is north.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from plans_py.data.loader import IGNORE
+from plans_py.dsl.vocab import KAREL
+from plans_py.envs.karel import EAST, NORTH, SOUTH, TURN_LEFT, TURN_RIGHT, WEST
+
+AUGMENTATIONS = ("none", "dihedral")
+NUM_SYMMETRIES = 8  # 4 rotations x {as is, mirrored}
+
+LEFT_IS_CLEAR, RIGHT_IS_CLEAR = KAREL.perceptions.index(("leftIsClear",)), KAREL.perceptions.index(("rightIsClear",))
+
+
+@dataclass(frozen=True)
+class Symmetry:
+    """Mirror the columns (if `mirror`), then rotate a quarter turn counter-clockwise `quarter_turns` times."""
+
+    quarter_turns: int  # 0..3
+    mirror: bool
+
+    def facing(self, facing: int) -> int:
+        """Where an agent facing `facing` faces after the transform."""
+        if self.mirror and facing in (EAST, WEST):
+            facing = EAST + WEST - facing
+        # A counter-clockwise quarter turn takes North to West, East to North, and so on.
+        return (facing - self.quarter_turns) % 4
+
+    def action(self, action: int) -> int:
+        if self.mirror and action in (TURN_LEFT, TURN_RIGHT):
+            return TURN_LEFT + TURN_RIGHT - action
+        return action
+
+    def frames(self, frames: torch.Tensor) -> torch.Tensor:
+        """[..., H, W, C] Karel frames, transformed (square grids only when turning)."""
+        height, width = frames.shape[-3], frames.shape[-2]
+        if self.quarter_turns % 2 and height != width:
+            raise ValueError(f"a quarter turn needs a square grid, got {height}x{width}")
+        if self.mirror:
+            frames = frames.flip(-2)
+        if self.quarter_turns:
+            frames = torch.rot90(frames, self.quarter_turns, dims=(-3, -2))
+        # New facing channel f holds the old channel that maps to f.
+        source = [0, 0, 0, 0]
+        for old in (NORTH, EAST, SOUTH, WEST):
+            source[self.facing(old)] = old
+        order = torch.tensor(source + list(range(4, frames.shape[-1])), device=frames.device)
+        return frames.index_select(-1, order)
+
+    def actions(self, actions: torch.Tensor) -> torch.Tensor:
+        """Action targets (IGNORE and the end token pass through)."""
+        if not self.mirror:
+            return actions
+        swapped = actions.clone()
+        swapped[actions == TURN_LEFT] = TURN_RIGHT
+        swapped[actions == TURN_RIGHT] = TURN_LEFT
+        return swapped
+
+    def perceptions(self, perceptions: torch.Tensor) -> torch.Tensor:
+        """Perception targets [..., P] (IGNORE passes through)."""
+        if not self.mirror:
+            return perceptions
+        swapped = perceptions.clone()
+        swapped[..., LEFT_IS_CLEAR] = perceptions[..., RIGHT_IS_CLEAR]
+        swapped[..., RIGHT_IS_CLEAR] = perceptions[..., LEFT_IS_CLEAR]
+        return swapped
+
+
+SYMMETRIES = tuple(Symmetry(turns, mirror) for mirror in (False, True) for turns in range(4))
+
+
+def check_augmentation(name: str, env: str) -> None:
+    if name not in AUGMENTATIONS:
+        raise ValueError(f"augment is {name!r}; expected one of {', '.join(AUGMENTATIONS)}")
+    if name == "dihedral" and env != "karel":
+        raise ValueError(f"augment 'dihedral' is for Karel grids; this dataset is {env}")
+
+
+def augment_batch(
+    choices: np.ndarray, frames: torch.Tensor, actions: torch.Tensor, perceptions: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Demonstration i shown under SYMMETRIES[choices[i]]: frames [N, T, H, W, C], targets [N, T(, P)].
+
+    Each symmetry only moves values around, so it is applied as one gather per tensor: a permutation
+    of the H*W*C frame entries, a table of actions, a permutation of the perceptions."""
+    n, steps, height, width, channels = frames.shape
+    device = frames.device
+    chosen = torch.from_numpy(np.asarray(choices, dtype=np.int64)).to(device)
+    entries = torch.stack([torch.from_numpy(frame_permutation(s, height, width, channels)) for s in SYMMETRIES])
+    index = entries.to(device)[chosen][:, None, :].expand(n, steps, -1)
+    frames = frames.flatten(2).gather(2, index).view(n, steps, height, width, channels)
+    table = torch.stack([action_table(s, 1 + max(TURN_RIGHT, int(actions.max()))) for s in SYMMETRIES]).to(device)
+    valid = actions != IGNORE
+    mapped = table[chosen[:, None].expand_as(actions), actions.clamp(min=0)]
+    actions = torch.where(valid, mapped, actions)
+    order = torch.stack([perception_order(s, perceptions.shape[-1]) for s in SYMMETRIES]).to(device)
+    perceptions = perceptions.gather(2, order[chosen][:, None, :].expand_as(perceptions))
+    return frames, actions, perceptions
+
+
+@functools.lru_cache(maxsize=64)
+def frame_permutation(symmetry: Symmetry, height: int, width: int, channels: int) -> np.ndarray:
+    """p such that transformed.flatten() == frame.flatten()[p]: the symmetry applied to entry numbers."""
+    numbers = torch.arange(height * width * channels).view(height, width, channels)
+    return symmetry.frames(numbers).flatten().numpy()
+
+
+def action_table(symmetry: Symmetry, size: int) -> torch.Tensor:
+    """The image of every action index below `size` (indices past Karel's actions, e.g. <e>, stay)."""
+    return torch.tensor([symmetry.action(a) for a in range(size)])
+
+
+def perception_order(symmetry: Symmetry, size: int) -> torch.Tensor:
+    """q such that the transformed perception vector is vector[q]."""
+    return symmetry.perceptions(torch.arange(size))
