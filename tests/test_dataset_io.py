@@ -152,7 +152,7 @@ def test_partial_run_with_other_settings_is_refused(tmp_path, monkeypatch):
 
 
 def test_parallel_mode_gives_distinct_valid_programs(tmp_path, monkeypatch):
-    monkeypatch.setattr(karel_dataset, "PARALLEL_SHARD_SIZE", 15)
+    monkeypatch.setattr(karel_dataset, "PARALLEL_SHARD_CANDIDATES", 20)
     out = tmp_path / "par"
     generate_dataset(out, SMALL, workers=2)
     with Dataset(out) as dataset:
@@ -164,11 +164,21 @@ def test_parallel_mode_gives_distinct_valid_programs(tmp_path, monkeypatch):
 
 
 
-def test_parallel_mode_does_not_depend_on_the_number_of_workers(tmp_path, monkeypatch):
-    monkeypatch.setattr(karel_dataset, "PARALLEL_SHARD_SIZE", 15)
+def test_parallel_mode_does_not_depend_on_the_number_of_workers_nor_on_interruptions(tmp_path, monkeypatch):
+    monkeypatch.setattr(karel_dataset, "PARALLEL_SHARD_CANDIDATES", 20)
     generate_dataset(tmp_path / "two", SMALL, workers=2)
     generate_dataset(tmp_path / "one", SMALL, workers=1, independent_shards=True)
     assert (tmp_path / "one" / ID_FILE).read_text() == (tmp_path / "two" / ID_FILE).read_text()
+
+    def interrupt(done):
+        if done >= 15:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        generate_dataset(tmp_path / "resumed", SMALL, workers=2, progress=interrupt)
+    assert json.loads((tmp_path / "resumed" / ".partial" / "checkpoint.json").read_text())["shards"]
+    generate_dataset(tmp_path / "resumed", SMALL, workers=2)
+    assert (tmp_path / "resumed" / ID_FILE).read_text() == (tmp_path / "two" / ID_FILE).read_text()
     with Dataset(tmp_path / "one") as one, Dataset(tmp_path / "two") as two:
         for program_id in one.ids[::7]:
             assert np.array_equal(one.record(program_id).seen.states, two.record(program_id).seen.states)

@@ -5,15 +5,19 @@ checkpoint (the random streams, the set of accepted programs) are written atomic
 interrupted run continues from the last shard with the same numbers it would have drawn. When all
 shards exist they are merged into `data.hdf5`, and `id.txt` and `generation.json` are written.
 
-`workers=1` (the default) is bit-exact with demo2program. `workers>1` gives every shard its own
-random streams (seeded from (seed, shard)), generated in parallel; cross-shard duplicates are
-dropped at merge time and replaced by further shards. That dataset is valid but not identical to the
-original one, and its splits are not drawn from one depleting stream (benchmark.md 2.7-bis).
+`workers=1` (the default) is bit-exact with demo2program. `workers>1` is the parallel mode: this
+process draws candidate programs from the program stream, drops every repeat, and hands them out in
+blocks; each shard tries its block with its own state streams (seeded from (seed, shard)) in a worker
+process. Shards are recorded in shard order, so the dataset does not depend on timing or on the number
+of workers. It is valid but not identical to the original one: a candidate is tried once (the original
+may redraw a rejected program and accept it later), its demos come from other streams, and its splits
+are not drawn from one depleting stream (benchmark.md 2.7-bis).
 """
 
 from __future__ import annotations
 
 import concurrent.futures
+import itertools
 import json
 import shutil
 from collections.abc import Callable, Iterator, Sequence
@@ -25,7 +29,14 @@ import numpy as np
 
 from plans_py.data.dataset import DATA_FILE, ID_FILE
 from plans_py.data.defaults import KarelDatasetConfig
-from plans_py.data.karel_generator import Demo, GeneratedProgram, GeneratorStreams, generate
+from plans_py.data.karel_generator import (
+    Demo,
+    GeneratedProgram,
+    GeneratorStreams,
+    candidate_programs,
+    demos_for,
+    generate,
+)
 from plans_py.data.numpy_draws import WordStream
 from plans_py.dsl.syntax import parse, to_ids
 from plans_py.dsl.vocab import KAREL
@@ -34,9 +45,9 @@ from plans_py.files import atomic_path, write_json_atomic, write_text_atomic
 from plans_py.provenance import provenance
 
 SHARD_SIZE = 500
-# Parallel shards are smaller: shards are generated independently, so a small shard wastes less work
-# at the end of a run (the last shards still running are not needed).
-PARALLEL_SHARD_SIZE = 100
+# Candidate programs per parallel shard (about 1 in 8 is accepted, so ~100 programs): small, so that little work is
+# wasted at the end of a run (the last shards still running are not needed).
+PARALLEL_SHARD_CANDIDATES = 800
 PARTIAL_DIR = ".partial"
 CHECKPOINT = "checkpoint.json"
 STREAMS = "streams.npz"
@@ -116,20 +127,26 @@ def read_shard_summary(path: Path) -> ShardSummary:
     return ShardSummary(codes, lengths)
 
 
-def _parallel_shard(config: KarelDatasetConfig, shard: int, path: Path) -> ShardSummary:
-    """One independent shard for workers > 1 (its own streams, in-shard de-duplication only)."""
+def _parallel_shard(config: KarelDatasetConfig, shard: int, codes: Sequence[str], path: Path) -> ShardSummary:
+    """One shard of the parallel mode: the accepted ones among `codes`, with demos from the shard's own
+    state streams (seeded from (seed, shard))."""
     streams = GeneratorStreams(
         *(WordStream(np.random.RandomState([config.seed, shard, stream])) for stream in range(3))
     )
-    size = min(PARALLEL_SHARD_SIZE, config.num_total)
-    shard_config = _with_total(config, size)
-    return write_shard(path, list(generate(shard_config, streams)))
+    accepted = []
+    for code in codes:
+        demos = demos_for(code, streams, config)
+        if demos is not None:
+            accepted.append(GeneratedProgram(len(accepted), code, tuple(demos[0]), tuple(demos[1])))
+    return write_shard(path, accepted)
 
 
-def _with_total(config: KarelDatasetConfig, total: int) -> KarelDatasetConfig:
-    values = asdict(config)
-    values.update(num_train=total, num_test=0, num_val=0)
-    return KarelDatasetConfig(**values)
+def _candidate_blocks(config: KarelDatasetConfig) -> Iterator[list[str]]:
+    """The candidate programs of shard 0, 1, ...: the program stream of the bit-exact mode with every
+    repeat dropped, cut into blocks of PARALLEL_SHARD_CANDIDATES."""
+    candidates = candidate_programs(config, WordStream(np.random.RandomState(config.seed)))
+    while True:
+        yield list(itertools.islice(candidates, PARALLEL_SHARD_CANDIDATES))
 
 
 # -- the whole job -------------------------------------------------------------------------------------
@@ -272,29 +289,30 @@ def _run_sequential(partial: Path, config: KarelDatasetConfig, checkpoint: dict,
 
 def _run_parallel(partial: Path, config: KarelDatasetConfig, checkpoint: dict, workers: int, progress) -> None:
     """Keep `workers` shards in flight; record finished shards in shard order (so that the merge, and
-    hence the dataset, does not depend on timing) until they hold enough distinct programs."""
-    seen: set[str] = set()
-    for name in checkpoint["shards"]:
-        seen.update(read_shard_summary(partial / name).codes)
+    hence the dataset, does not depend on timing or on the number of workers) until they hold enough
+    programs. Candidates are distinct across shards, so no shard's work is thrown away as a duplicate."""
+    programs = sum(len(read_shard_summary(partial / name).codes) for name in checkpoint["shards"])
     if progress:
-        progress(min(len(seen), config.num_total))
-    next_shard = 1 + max((int(n[6:11]) for n in checkpoint["shards"]), default=-1)
+        progress(min(programs, config.num_total))
+    next_shard = len(checkpoint["shards"])  # finished shards are always 0 .. n - 1
+    blocks = _candidate_blocks(config)
+    for _ in range(next_shard):
+        next(blocks)
     pool = concurrent.futures.ProcessPoolExecutor(workers)
     in_flight: dict[int, concurrent.futures.Future] = {}
     try:
-        while len(seen) < config.num_total:
+        while programs < config.num_total:
             while len(in_flight) < workers:
                 path = partial / f"shard_{next_shard:05d}.h5"
-                in_flight[next_shard] = pool.submit(_parallel_shard, config, next_shard, path)
+                in_flight[next_shard] = pool.submit(_parallel_shard, config, next_shard, next(blocks), path)
                 next_shard += 1
             shard = min(in_flight)
-            summary = in_flight.pop(shard).result()
-            seen.update(summary.codes)
+            programs += len(in_flight.pop(shard).result().codes)
             checkpoint["shards"].append(f"shard_{shard:05d}.h5")
-            checkpoint["programs"] = len(seen)
+            checkpoint["programs"] = programs
             _save_checkpoint(partial, checkpoint, stream_state=None)
             if progress:
-                progress(min(len(seen), config.num_total))
+                progress(min(programs, config.num_total))
     finally:
         # Shards still running are not needed (or the run was interrupted): their files are strays.
         pool.shutdown(wait=True, cancel_futures=True)

@@ -116,6 +116,20 @@ def collect_demos(
     return demos
 
 
+def demos_for(code: str, streams: GeneratorStreams, config: KarelDatasetConfig) -> tuple[list[Demo], list[Demo]] | None:
+    """The seen and unseen demos of a candidate program, or None where the original rejects it
+    (too few valid seen demos within the trial limit, or all of them too short)."""
+    program = parse(code.split(), KAREL)
+    seen = collect_demos(
+        program, streams.seen_states, config, config.num_demo_per_program, config.max_demo_generation_trial,
+    )
+    if len(seen) < config.num_demo_per_program:
+        return None
+    if max(d.num_states for d in seen) < config.min_max_demo_length_for_program:
+        return None
+    return seen, collect_demos(program, streams.unseen_states, config, config.num_test_demo_per_program, None)
+
+
 def generate(
     config: KarelDatasetConfig,
     streams: GeneratorStreams | None = None,
@@ -133,18 +147,21 @@ def generate(
             code = " ".join(tokens)
             if code in seen_codes or len(tokens) > config.max_program_length:
                 continue
-            program = parse(tokens, KAREL)
-            seen = collect_demos(
-                program, streams.seen_states, config, config.num_demo_per_program,
-                config.max_demo_generation_trial,
-            )
-            if len(seen) < config.num_demo_per_program:
+            demos = demos_for(code, streams, config)
+            if demos is None:
                 continue
-            if max(d.num_states for d in seen) < config.min_max_demo_length_for_program:
-                continue
-            unseen = collect_demos(
-                program, streams.unseen_states, config, config.num_test_demo_per_program, None
-            )
             seen_codes.add(code)
-            yield GeneratedProgram(index, code, tuple(seen), tuple(unseen))
+            yield GeneratedProgram(index, code, tuple(demos[0]), tuple(demos[1]))
             break
+
+
+def candidate_programs(config: KarelDatasetConfig, stream: WordStream) -> Iterator[str]:
+    """Distinct program strings within the length limit, as the program stream gives them (parallel mode:
+    each is tried once, by whichever shard it is handed to)."""
+    drawn: set[str] = set()
+    while True:
+        tokens = sample_program_tokens(stream, config.max_program_stmt_depth, config.max_program_nesting_depth)
+        code = " ".join(tokens)
+        if code not in drawn and len(tokens) <= config.max_program_length:
+            drawn.add(code)
+            yield code
