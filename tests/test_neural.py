@@ -55,9 +55,10 @@ def test_loss_falls(dataset, tmp_path, arch, steps):
     assert rows[-1]["val_exact_demo"] != ""  # the final row always carries the greedy validation
 
 
-def test_resume_continues_with_same_weights(dataset, tmp_path):
+@pytest.mark.parametrize("options", [{}, {"augment": "dihedral", "lr_decay_start": 0.25}])
+def test_resume_continues_with_same_weights(dataset, tmp_path, options):
     whole = tmp_path / "whole"
-    train(dataset, whole, tiny("aligned", 8, checkpoint_every=4))
+    train(dataset, whole, tiny("aligned", 8, checkpoint_every=4, **options))
     parts = tmp_path / "parts"
 
     def interrupt(step, total, row):
@@ -65,9 +66,9 @@ def test_resume_continues_with_same_weights(dataset, tmp_path):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        train(dataset, parts, tiny("aligned", 8, checkpoint_every=4), progress=interrupt)
+        train(dataset, parts, tiny("aligned", 8, checkpoint_every=4, **options), progress=interrupt)
     assert load_checkpoint(parts)["step"] == 4
-    train(dataset, parts, tiny("aligned", 8, checkpoint_every=4))  # the same command again: resumes at 4
+    train(dataset, parts, tiny("aligned", 8, checkpoint_every=4, **options))  # the same command: resumes at 4
     a, b = load_checkpoint(whole), load_checkpoint(parts)
     assert a["step"] == b["step"] == 8
     for name, tensor in a["model"].items():
