@@ -337,3 +337,29 @@ def test_cli_generates_the_ifelse_dataset_and_shows_it(game, tmp_path):
     result = runner.invoke(cli, ["show", str(out), "0", "--out", str(png)], catch_exceptions=False)
     assert result.exit_code == 0, result.output
     assert "IFELSE" in result.output and png.exists()
+
+
+def test_networks_train_on_vizdoom_frames_in_memory_and_read_per_batch(small_dataset, tmp_path, monkeypatch):
+    """Sizes come from the dataset (80x80x3 uint8 frames, 5-layer CNN); the per-batch reader that the
+    paper-scale ViZDoom sets need gives the same weights as the in-memory split."""
+    import torch
+
+    from plans_py.neural.checkpoint import load_checkpoint
+    from plans_py.neural.data import load_split
+    from plans_py.neural.train import TrainConfig, TrainConfigError, train
+
+    out, _ = small_dataset
+    split = load_split(out, "train", k=3)
+    assert split.shapes.env == "vizdoom" and split.shapes.frame == (80, 80, 3)
+    for arch in ("aligned", "plans"):
+        config = TrainConfig(arch=arch, steps=3, batch_size=2, k=3, checkpoint_every=3, log_every=3,
+                             eval_every=3, eval_programs=1, seed=0)
+        train(out, tmp_path / f"{arch}-memory", config)
+        monkeypatch.setattr("plans_py.neural.data.IN_MEMORY_FRAMES_LIMIT", 1000)
+        train(out, tmp_path / f"{arch}-lazy", config)
+        monkeypatch.undo()
+        a, b = load_checkpoint(tmp_path / f"{arch}-memory"), load_checkpoint(tmp_path / f"{arch}-lazy")
+        for name, tensor in a["model"].items():
+            assert torch.equal(tensor, b["model"][name]), (arch, name)
+    with pytest.raises(TrainConfigError, match="dihedral' is for Karel grids; this dataset is vizdoom"):
+        train(out, tmp_path / "augmented", config.replace(augment="dihedral"))
