@@ -45,8 +45,8 @@ from plans_py.files import atomic_path, write_json_atomic, write_text_atomic
 from plans_py.provenance import provenance
 
 SHARD_SIZE = 500
-# Candidate programs per parallel shard (about 1 in 8 is accepted, so ~100 programs): small, so that little work is
-# wasted at the end of a run (the last shards still running are not needed).
+# Candidate programs per parallel shard (about 1 in 8 is accepted, so ~100 programs): small, so that
+# little work is wasted at the end of a run (the last shards still running are not needed).
 PARALLEL_SHARD_CANDIDATES = 800
 PARTIAL_DIR = ".partial"
 CHECKPOINT = "checkpoint.json"

@@ -105,20 +105,32 @@ def augment_batch(
     of the H*W*C frame entries, a table of actions, a permutation of the perceptions."""
     n, steps, height, width, channels = frames.shape
     device = frames.device
+    entries, table, order = (
+        t.to(device) for t in gather_tables(height, width, channels, 1 + max(TURN_RIGHT, int(actions.max())),
+                                            perceptions.shape[-1])
+    )
     chosen = torch.from_numpy(np.asarray(choices, dtype=np.int64)).to(device)
-    entries = torch.stack([torch.from_numpy(frame_permutation(s, height, width, channels)) for s in SYMMETRIES])
-    index = entries.to(device)[chosen][:, None, :].expand(n, steps, -1)
+    index = entries[chosen][:, None, :].expand(n, steps, -1)
     frames = frames.flatten(2).gather(2, index).view(n, steps, height, width, channels)
-    table = torch.stack([action_table(s, 1 + max(TURN_RIGHT, int(actions.max()))) for s in SYMMETRIES]).to(device)
-    valid = actions != IGNORE
     mapped = table[chosen[:, None].expand_as(actions), actions.clamp(min=0)]
-    actions = torch.where(valid, mapped, actions)
-    order = torch.stack([perception_order(s, perceptions.shape[-1]) for s in SYMMETRIES]).to(device)
+    actions = torch.where(actions != IGNORE, mapped, actions)
     perceptions = perceptions.gather(2, order[chosen][:, None, :].expand_as(perceptions))
     return frames, actions, perceptions
 
 
-@functools.lru_cache(maxsize=64)
+@functools.lru_cache(maxsize=16)
+def gather_tables(
+    height: int, width: int, channels: int, num_actions: int, num_perceptions: int
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """For all 8 symmetries at once (built once per shape, not per step): the frame-entry permutations
+    [8, H*W*C], the action tables [8, num_actions] and the perception orders [8, P]."""
+    return (
+        torch.stack([torch.from_numpy(frame_permutation(s, height, width, channels)) for s in SYMMETRIES]),
+        torch.stack([action_table(s, num_actions) for s in SYMMETRIES]),
+        torch.stack([perception_order(s, num_perceptions) for s in SYMMETRIES]),
+    )
+
+
 def frame_permutation(symmetry: Symmetry, height: int, width: int, channels: int) -> np.ndarray:
     """p such that transformed.flatten() == frame.flatten()[p]: the symmetry applied to entry numbers."""
     numbers = torch.arange(height * width * channels).view(height, width, channels)
