@@ -8,8 +8,16 @@ import torch
 
 from plans_py.data.loader import IGNORE
 from plans_py.dsl.semantics import Crash
+from plans_py.dsl.vocab import VIZDOOM
 from plans_py.envs.karel import KarelState, from_tensor, perceive, transition
-from plans_py.neural.augment import SYMMETRIES, augment_batch, check_augmentation
+from plans_py.neural.augment import (
+    SYMMETRIES,
+    VIZDOOM_VIEW_ROWS,
+    augment_batch,
+    check_augmentation,
+    mirror_action_table,
+    mirror_batch,
+)
 
 SIZE = 8
 
@@ -82,7 +90,33 @@ def test_augment_batch_relabels_each_demo_by_its_own_symmetry() -> None:
 
 def test_dihedral_is_refused_outside_karel() -> None:
     check_augmentation("dihedral", "karel")
+    check_augmentation("mirror", "vizdoom")
     with pytest.raises(ValueError, match="vizdoom"):
         check_augmentation("dihedral", "vizdoom")
+    with pytest.raises(ValueError, match="karel"):
+        check_augmentation("mirror", "karel")
     with pytest.raises(ValueError, match="expected one of"):
         check_augmentation("rotate", "karel")
+
+
+def test_mirror_flips_the_view_not_the_status_bar_and_swaps_left_and_right() -> None:
+    names = VIZDOOM.actions
+    frames = torch.rand(3, 2, 80, 80, 3)
+    actions = torch.tensor([[names.index("TURN_LEFT"), 11], [names.index("MOVE_RIGHT"), IGNORE],
+                            [names.index("ATTACK"), names.index("MOVE_LEFT")]])
+    percepts = torch.randint(0, 2, (3, 2, 6))
+    mirrored = np.array([True, True, False])
+    new_frames, new_actions, new_percepts = mirror_batch(mirrored, frames, actions, percepts)
+    view = VIZDOOM_VIEW_ROWS
+    assert torch.equal(new_frames[:2, :, :view], frames[:2, :, :view].flip(-2))
+    assert torch.equal(new_frames[:2, :, view:], frames[:2, :, view:])  # the status bar reads as before
+    assert torch.equal(new_frames[2], frames[2])
+    assert new_actions.tolist() == [[names.index("TURN_RIGHT"), 11], [names.index("MOVE_LEFT"), IGNORE],
+                                    [names.index("ATTACK"), names.index("MOVE_LEFT")]]
+    assert torch.equal(new_percepts, percepts)
+    twice = mirror_batch(mirrored, new_frames, new_actions, new_percepts)
+    assert torch.equal(twice[0], frames) and torch.equal(twice[1], actions)
+    # Every action maps to an action, and the table is its own inverse.
+    table = mirror_action_table(len(names) + 1)
+    assert sorted(table.tolist()) == list(range(len(names) + 1))
+    assert torch.equal(table[table], torch.arange(len(names) + 1))

@@ -47,7 +47,7 @@ def metric_rows(run: Path) -> list[dict]:
         return list(csv.DictReader(handle))
 
 
-@pytest.mark.parametrize("arch,steps", [("aligned", 30), ("plans", 10)])
+@pytest.mark.parametrize("arch,steps", [("aligned", 30), ("plans", 10), ("paired", 30)])
 def test_loss_falls(dataset, tmp_path, arch, steps):
     train(dataset, tmp_path / "run", tiny(arch, steps, log_every=2 if arch == "plans" else 5))
     rows = metric_rows(tmp_path / "run")
@@ -88,7 +88,7 @@ def test_padded_frames_do_not_change_anything(dataset):
     noisy = frames.clone()
     pad = torch.arange(frames.shape[1])[None, :] >= lengths[:, None]
     noisy[pad] = torch.rand_like(noisy[pad])
-    for arch in ("plans", "aligned"):
+    for arch in ("plans", "aligned", "paired"):
         torch.manual_seed(0)
         model = build_model(arch, split.shapes).train()  # batch statistics: padding must stay out of them
         clean_loss = model.losses(frames, lengths, actions, percepts).total
@@ -97,12 +97,13 @@ def test_padded_frames_do_not_change_anything(dataset):
 
 
 
-def test_aligned_decodes_each_demo_as_it_would_alone(dataset):
+@pytest.mark.parametrize("arch", ["aligned", "paired"])
+def test_aligned_decodes_each_demo_as_it_would_alone(dataset, arch):
     """The aligned heads run on packed real frames: a demo's outputs must not depend on its batch."""
     split = load_split(dataset, "train", k=K, limit=4)
     frames, lengths, _, _ = to_device(split, np.arange(4), torch.device("cpu"))
     torch.manual_seed(0)
-    model = build_model("aligned", split.shapes).eval()
+    model = build_model(arch, split.shapes).eval()
     batch = model.decode(frames, lengths)
     assert len(set(lengths.tolist())) > 1  # the batch is padded for some demo
     for i in range(len(lengths)):

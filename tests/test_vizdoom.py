@@ -351,9 +351,9 @@ def test_networks_train_on_vizdoom_frames_in_memory_and_read_per_batch(small_dat
     out, _ = small_dataset
     split = load_split(out, "train", k=3)
     assert split.shapes.env == "vizdoom" and split.shapes.frame == (80, 80, 3)
-    for arch in ("aligned", "plans"):
+    for arch, augment in (("aligned", "none"), ("plans", "none"), ("paired", "mirror")):
         config = TrainConfig(arch=arch, steps=3, batch_size=2, k=3, checkpoint_every=3, log_every=3,
-                             eval_every=3, eval_programs=1, seed=0)
+                             eval_every=3, eval_programs=1, seed=0, augment=augment)
         train(out, tmp_path / f"{arch}-memory", config)
         monkeypatch.setattr("plans_py.neural.data.IN_MEMORY_FRAMES_LIMIT", 1000)
         train(out, tmp_path / f"{arch}-lazy", config)
@@ -361,5 +361,5 @@ def test_networks_train_on_vizdoom_frames_in_memory_and_read_per_batch(small_dat
         a, b = load_checkpoint(tmp_path / f"{arch}-memory"), load_checkpoint(tmp_path / f"{arch}-lazy")
         for name, tensor in a["model"].items():
             assert torch.equal(tensor, b["model"][name]), (arch, name)
-    with pytest.raises(TrainConfigError, match="dihedral' is for Karel grids; this dataset is vizdoom"):
+    with pytest.raises(TrainConfigError, match="'dihedral' is for karel frames; this dataset is vizdoom"):
         train(out, tmp_path / "augmented", config.replace(augment="dihedral"))

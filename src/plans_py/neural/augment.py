@@ -1,4 +1,4 @@
-"""Symmetry augmentation of Karel training batches: the eight rotations and reflections of the grid.
+"""Symmetry augmentation of training batches: Karel's eight grid symmetries, ViZDoom's mirror image.
 
 Karel's rules do not care which way the grid is turned: rotating a world, together with the agent's
 facing, maps every legal step to a legal step and leaves every perception unchanged (front, left and
@@ -12,6 +12,13 @@ perceive(T(s)) == T(perceive(s)) and transition(T(s), T(a)) == T(transition(s, a
 
 Frames are channels last, [..., H, W, C] with Karel's channel layout (envs/karel.py): facing
 North/East/South/West in channels 0-3. Row 0 is north.
+
+ViZDoom (`augment = "mirror"`): a first-person view mirrored left-right is the view of the mirrored
+room, in which every step mirrors too: MOVE_LEFT <-> MOVE_RIGHT, TURN_LEFT <-> TURN_RIGHT, the rest
+unchanged. The six perceptions do not change: a monster in view stays in view, and INTARGET asks
+whether the screen centre column lies strictly inside the monster's box, which mirroring about that
+centre keeps. Only the 3-D view is mirrored, not the status bar below it (its digits and face would
+read backwards, a picture the network never meets at test time).
 """
 
 from __future__ import annotations
@@ -23,10 +30,11 @@ import numpy as np
 import torch
 
 from plans_py.data.loader import IGNORE
-from plans_py.dsl.vocab import KAREL
+from plans_py.dsl.vocab import KAREL, VIZDOOM
 from plans_py.envs.karel import EAST, NORTH, SOUTH, TURN_LEFT, TURN_RIGHT, WEST
 
-AUGMENTATIONS = ("none", "dihedral")
+AUGMENTATIONS = ("none", "dihedral", "mirror")
+AUGMENTATION_ENVS = {"dihedral": "karel", "mirror": "vizdoom"}
 NUM_SYMMETRIES = 8  # 4 rotations x {as is, mirrored}
 
 LEFT_IS_CLEAR, RIGHT_IS_CLEAR = KAREL.perceptions.index(("leftIsClear",)), KAREL.perceptions.index(("rightIsClear",))
@@ -92,8 +100,52 @@ SYMMETRIES = tuple(Symmetry(turns, mirror) for mirror in (False, True) for turns
 def check_augmentation(name: str, env: str) -> None:
     if name not in AUGMENTATIONS:
         raise ValueError(f"augment is {name!r}; expected one of {', '.join(AUGMENTATIONS)}")
-    if name == "dihedral" and env != "karel":
-        raise ValueError(f"augment 'dihedral' is for Karel grids; this dataset is {env}")
+    if name in AUGMENTATION_ENVS and env != AUGMENTATION_ENVS[name]:
+        raise ValueError(f"augment {name!r} is for {AUGMENTATION_ENVS[name]} frames; this dataset is {env}")
+
+
+def augment(
+    name: str, rng: np.random.Generator, frames: torch.Tensor, actions: torch.Tensor, perceptions: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The batch under augmentation `name`, each demonstration's transform drawn from the step's `rng`."""
+    if name == "none":
+        return frames, actions, perceptions
+    if name == "dihedral":
+        return augment_batch(rng.integers(NUM_SYMMETRIES, size=len(frames)), frames, actions, perceptions)
+    if name == "mirror":
+        return mirror_batch(rng.integers(2, size=len(frames)).astype(bool), frames, actions, perceptions)
+    raise ValueError(f"augment is {name!r}; expected one of {', '.join(AUGMENTATIONS)}")
+
+
+# ViZDoom's 160x120 screen shows the full status bar in its bottom 32 of 200 virtual rows (19.2 screen
+# rows); in the 80x80 frames it covers rows 67.2 and below, so rows 0-66 are the 3-D view.
+VIZDOOM_VIEW_ROWS = 67
+MIRRORED_ACTIONS = {"MOVE_LEFT": "MOVE_RIGHT", "MOVE_RIGHT": "MOVE_LEFT", "TURN_LEFT": "TURN_RIGHT",
+                    "TURN_RIGHT": "TURN_LEFT"}
+
+
+def mirror_action_table(num_actions: int) -> torch.Tensor:
+    """The image of every action index below `num_actions` under the mirror (<e> and beyond stay)."""
+    names = VIZDOOM.actions
+    return torch.tensor([
+        names.index(MIRRORED_ACTIONS.get(names[a], names[a])) if a < len(names) else a for a in range(num_actions)
+    ])
+
+
+def mirror_batch(
+    mirrored: np.ndarray, frames: torch.Tensor, actions: torch.Tensor, perceptions: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """ViZDoom demonstration i with its view mirrored left-right where `mirrored[i]`: frames [N, T, H, W, C]."""
+    flags = torch.from_numpy(np.asarray(mirrored, dtype=bool)).to(frames.device)
+    if not bool(flags.any()):
+        return frames, actions, perceptions
+    frames = frames.clone()
+    view = frames[flags, :, :VIZDOOM_VIEW_ROWS]
+    frames[flags, :, :VIZDOOM_VIEW_ROWS] = view.flip(-2)
+    table = mirror_action_table(1 + int(actions.max())).to(actions.device)
+    mapped = torch.where(actions != IGNORE, table[actions.clamp(min=0)], actions)
+    actions = torch.where(flags[:, None], mapped, actions)
+    return frames, actions, perceptions
 
 
 def augment_batch(

@@ -35,7 +35,7 @@ from torch import nn
 from plans_py.data.loader import IGNORE
 from plans_py.neural.data import Shapes
 
-ARCHITECTURES = ("plans", "aligned")
+ARCHITECTURES = ("plans", "aligned", "paired")
 HIDDEN = 512  # LSTM units of the encoder and both decoders (paper appendix)
 CNN_CHANNELS = {"karel": (16, 32, 48), "vizdoom": (16, 32, 48, 48, 48)}  # paper appendix
 LEAKY_SLOPE = 0.2  # demo2program ops.py
@@ -366,9 +366,82 @@ class AlignedModel(nn.Module):
         return Prediction(actions, action_conf, ended, perceptions, perception_conf)
 
 
+# -- paired ---------------------------------------------------------------------------------------------
+
+# `paired` widens the frame CNN and gives the action its own CNN over the two frames stacked as one
+# picture (early fusion): an action shows as motion between the frames (a turn shifts the whole view,
+# a step scales it), which a per-frame CNN has already pooled away before the late-fused `aligned`
+# action head sees it. ViZDoom's INTARGET asks whether the screen centre lies inside a monster's box,
+# a detail of a few pixels, so the perception head also reads a small CNN over the central crop.
+PAIRED_CHANNELS = {"karel": (32, 64, 96), "vizdoom": (16, 32, 48, 64, 64)}
+# The pair CNN sees the stacked frames averaged over POOLxPOOL blocks: motion is a whole-view change,
+# and at half resolution the pair CNN costs a quarter of a frame CNN.
+PAIR_POOL = {"karel": 1, "vizdoom": 2}
+PAIR_CHANNELS = {"karel": (32, 64, 96), "vizdoom": (16, 32, 48, 64)}
+CENTER_CROP = {"vizdoom": 24}  # side of the central square (pixels) read at full resolution
+CENTER_CHANNELS = (32, 48, 64)
+PIXEL_SCALE = {"karel": 1.0, "vizdoom": 1 / 255}  # ViZDoom frames are 0-255 pixel values
+
+
+class PairedModel(AlignedModel):
+    arch = "paired"
+
+    def __init__(self, shapes: Shapes) -> None:
+        nn.Module.__init__(self)
+        self.shapes = shapes
+        self.end_token = shapes.num_actions
+        height, width, channels = shapes.frame
+        widths = PAIRED_CHANNELS[shapes.env]
+        self.scale = PIXEL_SCALE[shapes.env]
+        self.cnn = FrameEncoder(shapes.frame, widths)
+        self.pool = PAIR_POOL[shapes.env]
+        pooled = ((height - self.pool) // self.pool + 1, (width - self.pool) // self.pool + 1, 2 * channels)
+        self.pair_cnn = FrameEncoder(pooled, PAIR_CHANNELS[shapes.env])
+        self.crop = CENTER_CROP.get(shapes.env, 0)
+        frame_width = self.cnn.all_layers_dim
+        if self.crop:
+            self.center_cnn = FrameEncoder((self.crop, self.crop, channels), CENTER_CHANNELS)
+            frame_width += self.center_cnn.all_layers_dim
+        self.action_head = head(self.pair_cnn.all_layers_dim + 2 * frame_width, shapes.num_actions)
+        self.perception_head = head(frame_width, 2 * shapes.num_perceptions)
+
+    def _center(self, frames: torch.Tensor) -> torch.Tensor:
+        height, width = frames.shape[2], frames.shape[3]
+        top, left = (height - self.crop) // 2, (width - self.crop) // 2
+        return frames[:, :, top : top + self.crop, left : left + self.crop]
+
+    def _logits(self, frames, lengths):
+        steps = int(lengths.max())
+        frames = frames[:, :steps] * self.scale
+        features = self.cnn.encode_valid(frames, lengths)  # [M, F], real frames packed in (demo, time) order
+        if self.crop:
+            features = torch.cat([features, self.center_cnn.encode_valid(self._center(frames), lengths)], dim=1)
+        in_frames = valid_mask(lengths, steps)
+        perception_logits = features.new_zeros(*in_frames.shape, 2 * self.shapes.num_perceptions)
+        perception_logits[in_frames] = self.perception_head(features)
+        # Pair t stacks frames t and t + 1 along the channels; it exists for t < length - 1.
+        pair_lengths = (lengths - 1).clamp(min=0)
+        in_pairs = valid_mask(pair_lengths, steps - 1)
+        demo, time = in_pairs.nonzero(as_tuple=True)
+        current = (torch.cumsum(lengths, 0) - lengths)[demo] + time
+        action_logits = features.new_zeros(*in_pairs.shape, self.shapes.num_actions)
+        if len(demo):
+            stacked = torch.cat([frames[:, :-1], frames[:, 1:]], dim=-1)  # [N, steps - 1, H, W, 2C]
+            if self.pool > 1:
+                n, t = stacked.shape[:2]
+                stacked = F.avg_pool2d(stacked.flatten(0, 1).permute(0, 3, 1, 2), self.pool)
+                stacked = stacked.permute(0, 2, 3, 1).unflatten(0, (n, t))
+            pair_features = self.pair_cnn.encode_valid(stacked, pair_lengths)
+            inputs = torch.cat([pair_features, features[current], features[current + 1]], dim=1)
+            action_logits[in_pairs] = self.action_head(inputs)
+        return steps, action_logits, perception_logits.unflatten(-1, (self.shapes.num_perceptions, 2))
+
+
 def build_model(arch: str, shapes: Shapes) -> nn.Module:
     if arch == "plans":
         return PlansModel(shapes)
     if arch == "aligned":
         return AlignedModel(shapes)
+    if arch == "paired":
+        return PairedModel(shapes)
     raise ValueError(f"unknown architecture {arch!r}; expected one of {', '.join(ARCHITECTURES)}")

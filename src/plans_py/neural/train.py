@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from plans_py.files import write_json_atomic, write_text_atomic
-from plans_py.neural.augment import AUGMENTATIONS, NUM_SYMMETRIES, augment_batch, check_augmentation
+from plans_py.neural.augment import AUGMENTATIONS, augment, check_augmentation
 from plans_py.neural.checkpoint import CONFIG, METRICS, CheckpointError, check_compatible, restore, save_checkpoint
 from plans_py.neural.checkpoint import load_checkpoint as read_checkpoint
 from plans_py.neural.data import SplitArrays, load_split
@@ -53,7 +53,9 @@ class TrainConfig:
     # it constant, as in the paper. (For `aligned`, a decay over the whole run measured far worse than
     # a late one: docs/neural.md.)
     lr_decay_start: float = 1.0
-    augment: str = "none"  # "dihedral": each Karel demo in one of the grid's 8 symmetries (neural/augment.py)
+    # "dihedral": each Karel demo in one of the grid's 8 symmetries; "mirror": each ViZDoom demo mirrored
+    # left-right or not (neural/augment.py)
+    augment: str = "none"
     clip_norm: float = 20.0  # global gradient-norm clipping
     checkpoint_every: int = 200
     log_every: int = 50  # metrics CSV row (training losses averaged since the last row)
@@ -239,9 +241,7 @@ def train(
             rng = batch_rng(config.seed, step)
             rows = batch_rows(rng, len(train_split), config.batch_size)
             frames, lengths, actions, percepts = to_device(train_split, rows, device)
-            if config.augment == "dihedral":
-                choices = rng.integers(NUM_SYMMETRIES, size=len(lengths))
-                frames, actions, percepts = augment_batch(choices, frames, actions, percepts)
+            frames, actions, percepts = augment(config.augment, rng, frames, actions, percepts)
             for group in optimizer.param_groups:
                 group["lr"] = lr_at(config, step)
             with autocast(device):
