@@ -6,7 +6,11 @@ is at position v" (v actions emitted so far). Positions are concrete, so every p
 read from the trace directly; guards that are certainly false are dropped while building (Python
 `False`), which keeps the formula small. The query is written as SMT-LIB text (one `define-fun` per
 guard, so sharing is kept), parsed by z3py and solved in process by a one-shot solver with z3's
-preprocessing tactics.
+preprocessing tactics. Every query gets its own z3 context: in z3's shared global context the terms
+and symbols of earlier queries change the internal ids (hence the order) of later ones, so the model
+found for a query depended on what the process had solved before (a resumed run, or another split of
+the programs over workers, gave other programs). A fresh context costs a few ms per query
+(docs/architecture.md, "Processes, locks and determinism").
 
 * An action block of length L (a hole in 0..N) moves v to v + L when its first L action holes equal
   the demo's next L actions.
@@ -129,8 +133,8 @@ class _Block:
         return [self.text.define(self.text.or_(parts)) for parts in into]
 
     def value(self, model: z3.ModelRef) -> tuple[int, ...]:
-        length = model.eval(z3.Int(self.length), model_completion=True).as_long()
-        return tuple(model.eval(z3.Int(a), model_completion=True).as_long() for a in self.acts[:length])
+        length = model.eval(z3.Int(self.length, model.ctx), model_completion=True).as_long()
+        return tuple(model.eval(z3.Int(a, model.ctx), model_completion=True).as_long() for a in self.acts[:length])
 
 
 class _Percept:
@@ -238,21 +242,21 @@ class _Encoder:
                 fills.append(BlockFill(hole.value(model)))
             elif isinstance(slot, IfSlot):
                 percept, then, orelse = hole
-                index = model.eval(z3.Int(percept.index), model_completion=True).as_long()
+                index = model.eval(z3.Int(percept.index, model.ctx), model_completion=True).as_long()
                 fills.append(IfFill(index, then.value(model), orelse.value(model)))
             else:
                 assert isinstance(slot, WhileSlot)
                 percept, negated, body = hole
-                index = model.eval(z3.Int(percept.index), model_completion=True).as_long()
-                neg = z3.is_true(model.eval(z3.Bool(negated), model_completion=True))
+                index = model.eval(z3.Int(percept.index, model.ctx), model_completion=True).as_long()
+                neg = z3.is_true(model.eval(z3.Bool(negated, model.ctx), model_completion=True))
                 fills.append(WhileFill(index, neg, body.value(model)))
         return FilledSketch(self.query.sketch, tuple(fills))
 
 
-def _solver() -> z3.Solver:
+def _solver(ctx: z3.Context) -> z3.Solver:
     """A one-shot solver with z3's preprocessing: `z3.Solver()` is incremental and skips it, which is
     about 10x slower on these queries (benchmarks/solver.py)."""
-    return z3.Then("simplify", "propagate-values", "solve-eqs", "elim-uncnstr", "smt").solver()
+    return z3.Then("simplify", "propagate-values", "solve-eqs", "elim-uncnstr", "smt", ctx=ctx).solver()
 
 
 class Z3Backend:
@@ -264,7 +268,8 @@ class Z3Backend:
         start = time.perf_counter()
         try:
             encoder = _Encoder(query)
-            solver = _solver()
+            # A context of its own, dropped with the solver: nothing learnt carries over (see above).
+            solver = _solver(z3.Context())
             solver.set("timeout", max(1, int(timeout_s * 1000)))
             solver.from_string(encoder.smt2())
             answer = solver.check()
