@@ -1,0 +1,152 @@
+"""Child processes that die with their parent, and signals that end a run in order.
+
+Every process a `plans` command starts (pool workers, the dataset writer, Racket workers and their z3,
+the stages of `plans reproduce`) must end when the command ends, including when it is killed with
+SIGKILL, which runs no cleanup at all. On Linux the kernel does it for us: a child that calls
+prctl(PR_SET_PDEATHSIG, SIGKILL) is killed when its parent exits. The call is made *in the child*
+(pool initializer, Popen's preexec_fn, or the z3 launcher below), and the child then checks that its
+parent is still the one it was started by: if the parent died between fork and prctl the signal
+would never come. (The kernel sends it when the parent *thread* that forked the child exits, so
+children are started from the main thread or from threads that live as long as the process.)
+
+In the parent, `install_signal_handlers` (called by the CLI at start) turns SIGTERM into
+`Terminated`, a KeyboardInterrupt, so that `kill PID` takes the same orderly path as Ctrl-C (pools
+cancelled, workers and their process groups killed, outputs left valid), and resets SIGINT to
+Python's handler, because a command started in the background of a shell script inherits SIGINT
+ignored and could not be interrupted otherwise.
+
+Run as a script (`python -S processes.py PROGRAM ARGS...`) it is the launcher that gives PROGRAM the
+parent-death signal of its process group leader: Rosette starts z3 itself, out of our reach, so the
+Racket worker is given a small shell script that execs this (see synth/rosette_backend.py). The
+script part uses the standard library only and runs without site-packages.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+from collections.abc import Callable, Sequence
+
+PR_SET_PDEATHSIG = 1  # from <linux/prctl.h>
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that it unwinds like Ctrl-C."""
+
+
+def _prctl_pdeathsig() -> bool:
+    """Ask the kernel to SIGKILL this process when its parent exits; False where that is unavailable."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """In a child: be killed when `parent_pid` exits, and die now if it already has."""
+    _prctl_pdeathsig()
+    if os.getppid() != parent_pid:
+        # The parent died before prctl took effect: nobody would ever send the signal.
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def child_preexec(parent_pid: int | None = None, new_session: bool = False) -> Callable[[], None]:
+    """A Popen `preexec_fn` that ties the child to this process (and optionally starts a session, so
+    that the child and everything it starts can be killed as one process group)."""
+    parent = os.getpid() if parent_pid is None else parent_pid
+
+    def preexec() -> None:
+        if new_session:
+            os.setsid()
+        die_with_parent(parent)
+
+    return preexec
+
+
+def pool_initializer(parent_pid: int, initializer: Callable[..., None] | None, *args) -> None:
+    """ProcessPoolExecutor initializer: tie the worker to the parent, then run `initializer(*args)`.
+    Workers also drop the parent's SIGTERM handler: the parent kills them, they need no orderly path."""
+    die_with_parent(parent_pid)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if initializer is not None:
+        initializer(*args)
+
+
+def pool_kwargs(initializer: Callable[..., None] | None = None, initargs: Sequence = ()) -> dict:
+    """`initializer=` and `initargs=` for a ProcessPoolExecutor whose workers die with this process."""
+    return {"initializer": pool_initializer, "initargs": (os.getpid(), initializer, *initargs)}
+
+
+def kill_pool(pool) -> None:
+    """Stop a ProcessPoolExecutor now: drop queued work and SIGKILL its workers (whatever they were
+    doing is lost, which is safe because every output is written atomically or append-only)."""
+    pool.shutdown(wait=False, cancel_futures=True)
+    # `_processes` is the executor's own map of worker processes (stable since Python 3.8); without
+    # this the interpreter's exit would wait for the running tasks to finish.
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        with contextlib.suppress(Exception):
+            process.kill()
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        with contextlib.suppress(Exception):
+            process.join(5)
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise Terminated()
+
+
+def install_signal_handlers() -> None:
+    """At CLI start, in the main thread: SIGTERM -> Terminated, SIGINT -> KeyboardInterrupt (even when
+    the shell started us with SIGINT ignored)."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _raise_terminated)
+
+
+def run_child(command: Sequence[str], grace_s: float = 10.0) -> int:
+    """Run `command` (e.g. one stage of `plans reproduce`) tied to this process; returns its exit code.
+    If this process is interrupted or terminated, the child gets SIGTERM (its own orderly shutdown),
+    then SIGKILL after `grace_s` seconds."""
+    process = subprocess.Popen(list(command), preexec_fn=child_preexec())
+    try:
+        return process.wait()
+    except BaseException:
+        with contextlib.suppress(ProcessLookupError):
+            process.send_signal(signal.SIGTERM)
+        try:
+            process.wait(grace_s)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+        raise
+
+
+def launcher_script(program: str) -> str:
+    """A /bin/sh script that runs `program` with its arguments, killed when its process group leader
+    exits (used for the z3 that Rosette starts inside a Racket worker started with a new session)."""
+    import shlex
+
+    return (
+        "#!/bin/sh\n"
+        f"exec {shlex.quote(sys.executable)} -S -E {shlex.quote(os.path.abspath(__file__))} "
+        f"{shlex.quote(program)} \"$@\"\n"
+    )
+
+
+def _launch(argv: list[str]) -> None:
+    """The script part: set the parent-death signal, check the parent is the group leader (the Racket
+    worker, whose pid is its session's process group id), then become `argv[0]`."""
+    _prctl_pdeathsig()
+    if os.getppid() != os.getpgrp():
+        sys.exit(1)  # the worker is already gone (or we were not started by it): do not start z3
+    os.execv(argv[0], argv)
+
+
+if __name__ == "__main__":
+    _launch(sys.argv[1:])
