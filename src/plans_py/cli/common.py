@@ -13,9 +13,18 @@ USER_ERRORS: tuple[type[BaseException], ...] = (DatasetError, ValueError, FileNo
 
 
 def run_cli(group: click.Group) -> None:
+    from plans_py.processes import Terminated, install_signal_handlers
+
+    # SIGTERM unwinds like Ctrl-C (children killed, outputs valid), and SIGINT works even when a shell
+    # script started us in the background with SIGINT ignored.
+    install_signal_handlers()
     try:
         group.main(standalone_mode=False)
-    except click.exceptions.Abort:
+    except (Terminated, click.exceptions.Abort) as error:
+        # click turns a KeyboardInterrupt (Terminated included) raised in a command into Abort.
+        if isinstance(error, Terminated) or isinstance(error.__cause__, Terminated):
+            click.echo("Terminated (re-run the same command to continue where it stopped).", err=True)
+            sys.exit(143)
         click.echo("Aborted (re-run the same command to continue where it stopped).", err=True)
         sys.exit(130)
     except click.ClickException as error:

@@ -42,6 +42,8 @@ from plans_py.dsl.syntax import parse, to_ids
 from plans_py.dsl.vocab import KAREL
 from plans_py.envs.karel import rollout_tensors
 from plans_py.files import atomic_path, write_json_atomic, write_text_atomic
+from plans_py.locks import exclusive_lock
+from plans_py.processes import kill_pool, pool_kwargs
 from plans_py.provenance import provenance
 
 SHARD_SIZE = 500
@@ -171,9 +173,17 @@ def generate_dataset(
 
     `progress(n)` is called with the number of programs completed so far. `independent_shards`
     (default: workers > 1) picks the parallel mode's per-shard streams; asking for it with one
-    worker measures that mode's scaling (benchmarks/generate.py).
+    worker measures that mode's scaling (benchmarks/generate.py). The whole run holds the lock of
+    `out_dir` (plans_py/locks.py): a second writer fails at once, naming the process that holds it.
     """
-    out_dir = Path(out_dir)
+    with exclusive_lock(out_dir, "dataset directory"):
+        return _generate(Path(out_dir), config, workers, progress, independent_shards)
+
+
+def _generate(
+    out_dir: Path, config: KarelDatasetConfig, workers: int, progress: Callable[[int], None] | None,
+    independent_shards: bool | None,
+) -> Path:
     data_path = out_dir / DATA_FILE
     info_path = out_dir / GENERATION_INFO
     partial = out_dir / PARTIAL_DIR
@@ -273,7 +283,9 @@ def _run_sequential(partial: Path, config: KarelDatasetConfig, checkpoint: dict,
             progress(programs)
 
     batch: list[GeneratedProgram] = []
-    with concurrent.futures.ProcessPoolExecutor(1) as writer:
+    # The writer dies with this process, even on SIGKILL (plans_py/processes.py).
+    writer = concurrent.futures.ProcessPoolExecutor(1, **pool_kwargs())
+    try:
         for program in generate(config, streams, codes, start_index=done):
             batch.append(program)
             if len(batch) == SHARD_SIZE or program.index == config.num_total - 1:
@@ -285,6 +297,11 @@ def _run_sequential(partial: Path, config: KarelDatasetConfig, checkpoint: dict,
                 batch = []
         if pending is not None:
             settle()
+    except BaseException:
+        # Interrupted or failed: a shard being written is a temporary file, a stray for the re-run.
+        kill_pool(writer)
+        raise
+    writer.shutdown()
 
 
 def _run_parallel(partial: Path, config: KarelDatasetConfig, checkpoint: dict, workers: int, progress) -> None:
@@ -298,7 +315,7 @@ def _run_parallel(partial: Path, config: KarelDatasetConfig, checkpoint: dict, w
     blocks = _candidate_blocks(config)
     for _ in range(next_shard):
         next(blocks)
-    pool = concurrent.futures.ProcessPoolExecutor(workers)
+    pool = concurrent.futures.ProcessPoolExecutor(workers, **pool_kwargs())
     in_flight: dict[int, concurrent.futures.Future] = {}
     try:
         while programs < config.num_total:
@@ -314,8 +331,9 @@ def _run_parallel(partial: Path, config: KarelDatasetConfig, checkpoint: dict, w
             if progress:
                 progress(min(programs, config.num_total))
     finally:
-        # Shards still running are not needed (or the run was interrupted): their files are strays.
-        pool.shutdown(wait=True, cancel_futures=True)
+        # Shards still running are not needed (or the run was interrupted): their files are strays,
+        # so the workers are killed rather than waited for.
+        kill_pool(pool)
 
 
 def _merge(out_dir: Path, partial: Path, config: KarelDatasetConfig, checkpoint: dict, settings: dict) -> None:

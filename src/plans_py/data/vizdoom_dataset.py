@@ -41,6 +41,8 @@ from plans_py.dsl.syntax import parse, to_ids
 from plans_py.dsl.vocab import VIZDOOM
 from plans_py.envs.vizdoom import FRAME_SIZE, POSITION_KEYS, SPAWNED_CLASSES, Rollout
 from plans_py.files import atomic_path, write_json_atomic, write_text_atomic
+from plans_py.locks import exclusive_lock
+from plans_py.processes import kill_pool, pool_kwargs
 from plans_py.provenance import provenance
 
 SHARD_SIZE = 10
@@ -178,9 +180,16 @@ def generate_dataset(
 ) -> Path:
     """Generate (or finish generating) a dataset into `out_dir`; returns the data file path.
 
-    `progress(n)` is called with the number of programs generated so far.
+    `progress(n)` is called with the number of programs generated so far. The whole run holds the
+    lock of `out_dir` (plans_py/locks.py): a second writer fails at once, naming the process holding it.
     """
-    out_dir = Path(out_dir)
+    with exclusive_lock(out_dir, "dataset directory"):
+        return _generate(Path(out_dir), config, workers, progress)
+
+
+def _generate(
+    out_dir: Path, config: VizdoomDatasetConfig, workers: int, progress: Callable[[int], None] | None,
+) -> Path:
     data_path = out_dir / DATA_FILE
     settings = _settings(config)
     if (out_dir / GENERATION_INFO).exists() and data_path.exists():
@@ -249,14 +258,21 @@ def _make_shards(partial: Path, config: VizdoomDatasetConfig, shards: list[int],
         return
     # Fresh ('spawn') worker processes: a forked worker would inherit this process's engine handle
     # and drive the same engine as its siblings.
+    # Workers die with this process, even on SIGKILL (plans_py/processes.py); each closes its engine
+    # on the way out, and an engine left by a SIGKILLed worker loses its pipes to it.
     context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
+    pool = concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, **pool_kwargs())
+    try:
         futures = [pool.submit(make_shard, config, shard, partial / shard_name(shard)) for shard in shards]
         for future in concurrent.futures.as_completed(futures):
             future.result()
             done += SHARD_SIZE
             if progress:
                 progress(min(done, config.num_total))
+    except BaseException:
+        kill_pool(pool)
+        raise
+    pool.shutdown()
 
 
 def write_data_info(file: h5py.File, config: VizdoomDatasetConfig, max_demo: int, max_program: int, max_pos: int):

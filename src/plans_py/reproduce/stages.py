@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from plans_py.processes import run_child
 from plans_py.reproduce.config import ConfigError, ExperimentConfig
 
 GENERATE_COMMANDS = {"karel": "karel", "vizdoom": "vizdoom", "vizdoom-ifelse": "vizdoom-ifelse"}
@@ -157,10 +157,12 @@ def run_stages(
             continue
         echo(f"{prefix}: plans {' '.join(stage.command[3:])}")
         start = time.perf_counter()
-        result = subprocess.run(stage.command)
+        # The stage dies with this process (even on SIGKILL); interrupted or terminated, it is sent
+        # SIGTERM so that it stops its own workers in order (plans_py/processes.py).
+        returncode = run_child(stage.command)
         record(stage.name, time.perf_counter() - start)
-        if result.returncode != 0:
-            raise StageFailed(f"stage '{stage.name}' failed (exit code {result.returncode}); fix the cause and "
+        if returncode != 0:
+            raise StageFailed(f"stage '{stage.name}' failed (exit code {returncode}); fix the cause and "
                               "re-run the same command to continue from this stage")
 
 

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import sexpdata
 
+from plans_py.processes import child_preexec, launcher_script
 from plans_py.synth.backend import Outcome, Query
 from plans_py.synth.sketches import Actions, BlockFill, FilledSketch, IfFill, IfSlot, WhileFill
 
@@ -125,15 +126,22 @@ def decode_answer(text: str, query: Query) -> tuple[str, FilledSketch | None, st
 
 
 class _Worker:
-    """One racket process; lines in, lines out."""
+    """One racket process; lines in, lines out.
 
-    def __init__(self, racket: str, z3: str | None) -> None:
+    It runs in a session of its own, so that racket and the z3 it starts are one process group that
+    kill() ends at once. Both die with this process even when it is SIGKILLed: racket through the
+    parent-death signal set in preexec_fn, z3 (which Rosette starts) through a launcher script that
+    sets it too (plans_py/processes.py)."""
+
+    def __init__(self, racket: str, z3: str | None, launcher: str | None = None) -> None:
         # Racket's messages, kept for error reports; closed in kill().
         self.stderr = tempfile.TemporaryFile()  # noqa: SIM115
-        args = [racket, str(WORKER)] + ([z3] if z3 else [])
+        z3_args = [launcher] if launcher else [z3] if z3 else []
+        args = [racket, str(WORKER), *z3_args]
         try:
             self.process = subprocess.Popen(
                 args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.stderr, start_new_session=True,
+                preexec_fn=child_preexec(),
             )
         except OSError as error:
             raise RosetteUnavailable(f"cannot start {racket}: {error}; {INSTALL_HINT}") from None
@@ -199,13 +207,26 @@ class RosetteBackend:
         self.z3 = find_z3(z3_path)
         self.worker: _Worker | None = None
         self.restarts = 0
+        self._launcher_dir: tempfile.TemporaryDirectory | None = None
+
+    def _launcher(self) -> str | None:
+        """The z3 launcher script (made once per backend); None for Rosette's own z3, whose path we
+        do not know (that z3 still ends when racket closes its pipes, but not during a long check)."""
+        if self.z3 is None:
+            return None
+        if self._launcher_dir is None:
+            self._launcher_dir = tempfile.TemporaryDirectory(prefix="plans-z3-")
+            path = Path(self._launcher_dir.name) / "z3"
+            path.write_text(launcher_script(self.z3))
+            path.chmod(0o700)
+        return str(Path(self._launcher_dir.name) / "z3")
 
     def _worker(self) -> _Worker:
         if self.worker is None or not self.worker.alive():
             if self.worker is not None:
                 self.worker.kill()
                 self.restarts += 1
-            self.worker = _Worker(self.racket, self.z3)
+            self.worker = _Worker(self.racket, self.z3, self._launcher())
         return self.worker
 
     def solve(self, query: Query, timeout_s: float) -> Outcome:
@@ -237,3 +258,6 @@ class RosetteBackend:
         if self.worker is not None:
             self.worker.kill()
             self.worker = None
+        if self._launcher_dir is not None:
+            self._launcher_dir.cleanup()
+            self._launcher_dir = None

@@ -9,12 +9,15 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from plans_py.dsl.vocab import vocabulary
 from plans_py.files import write_json_atomic
+from plans_py.locks import exclusive_lock
+from plans_py.processes import kill_pool, pool_kwargs
 from plans_py.provenance import provenance
 from plans_py.synth.backend import Backend
 from plans_py.synth.filtering import FilterConfig
@@ -72,6 +75,18 @@ def read_done(out: Path) -> dict[str, dict]:
 
 # -- worker processes ---------------------------------------------------------------------------------
 
+
+def worker_count(requested: int, programs: int) -> int:
+    """Workers to start: never more than the programs left (each worker costs a process, and with
+    Rosette a Racket and a z3 process); a warning on stderr above the number of CPUs."""
+    workers = max(1, min(requested, programs))
+    cpus = os.cpu_count() or 1
+    if workers > cpus:
+        print(f"warning: --workers {workers} is more than the {cpus} CPUs here; programs will wait for the CPU "
+              "and their timeouts still count", file=sys.stderr)
+    return workers
+
+
 _STATE: dict = {}
 
 
@@ -85,7 +100,14 @@ def _solve_one(program_id: str) -> dict:
     return solve_program(_STATE["specs"][program_id], _STATE["backend"], _STATE["config"])
 
 
-def run_solve(
+def run_solve(specs_path: str | Path, out: str | Path, *args, **kwargs) -> dict:
+    """`_run_solve` (below, which lists the arguments) under `out`'s lock, held for the whole run: a
+    second run on the same --out fails at once instead of appending the same programs again."""
+    with exclusive_lock(out, "solutions file"):
+        return _run_solve(specs_path, out, *args, **kwargs)
+
+
+def _run_solve(
     specs_path: str | Path, out: str | Path, backend: str, profile: str = "paper",
     filter_config: FilterConfig | None = None, workers: int = 1, timeout_s: float = 60.0,
     z3_path: str | None = None, ids: list[str] | None = None, backend_choice: str | None = None,
@@ -146,7 +168,8 @@ def run_solve(
             if progress is not None:
                 progress(finished)
 
-        if workers <= 1 or len(todo) <= 1:
+        workers = worker_count(workers, len(todo))
+        if workers <= 1:
             _init_worker(str(specs_path), backend, z3_path, config)
             try:
                 for program_id in todo:
@@ -156,16 +179,17 @@ def run_solve(
                 _STATE["specs"].close()
                 _STATE.clear()
         else:
-            pool = ProcessPoolExecutor(
-                workers, initializer=_init_worker, initargs=(str(specs_path), backend, z3_path, config),
-            )
+            # Workers die with this process (even on SIGKILL), and their Racket workers with them.
+            initargs = (str(specs_path), backend, z3_path, config)
+            pool = ProcessPoolExecutor(workers, **pool_kwargs(_init_worker, initargs))
             try:
                 # Lines are written in the order programs finish, so nothing done waits on a slow one.
                 for future in as_completed([pool.submit(_solve_one, program_id) for program_id in todo]):
                     write(future.result())
             except BaseException:
-                # Ctrl-C or a failure: drop the queued programs at once; what is written stays valid.
-                pool.shutdown(wait=False, cancel_futures=True)
+                # Ctrl-C, SIGTERM or a failure: drop the queued programs and kill the workers at once
+                # (a worker's Racket process group goes with it); what is written stays valid.
+                kill_pool(pool)
                 raise
             pool.shutdown()
     meta["counts"] = counts
