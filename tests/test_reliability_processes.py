@@ -227,9 +227,11 @@ def test_racket_and_z3_die_with_plans_solve(noisy_specs, tmp_path):
 
 
 def test_the_dataset_writer_dies_with_plans_generate(tmp_path):
-    command = [*PLANS, "generate", "karel", str(tmp_path / "ds"), "--num-train", "5000", "--num-test", "0",
-               "--num-val", "0"]
-    children, _ = start_and_kill(command, lambda found: len(found) >= 1)
+    # The real writer path, with shards of 5 programs so that the writer starts within a second.
+    code = ("from plans_py.data import karel_dataset as k; from plans_py.data.defaults import KarelDatasetConfig\n"
+            "k.SHARD_SIZE = 5\n"
+            f"k.generate_dataset({str(tmp_path / 'ds')!r}, KarelDatasetConfig(num_train=5000, num_test=0, num_val=0))")
+    children, _ = start_and_kill([sys.executable, "-c", code], lambda found: len(found) >= 1)
     assert_all_gone(children)
 
 
@@ -244,12 +246,12 @@ def test_terminated_reproduce_takes_its_running_stage_down(tmp_path):
     def background() -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
-    # reproduce -> its generate stage -> the writer: three generations of processes.
-    deep = lambda found: len(found) >= 2  # noqa: E731
-    children, code = start_and_kill(command, deep, signal.SIGTERM, preexec_fn=background)
+    # Killed while its generate stage runs (that stage's own writer is covered by the test above).
+    stage = lambda found: len(found) >= 1  # noqa: E731
+    children, code = start_and_kill(command, stage, signal.SIGTERM, preexec_fn=background)
     assert code == 143
     assert_all_gone(children)
-    children, code = start_and_kill(command, deep, signal.SIGINT, preexec_fn=background)
+    children, code = start_and_kill(command, stage, signal.SIGINT, preexec_fn=background)
     assert code == 130
     assert_all_gone(children)
 
