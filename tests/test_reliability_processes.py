@@ -62,7 +62,7 @@ def test_z3_answers_do_not_depend_on_the_number_of_workers(noisy_specs, tmp_path
     import json
 
     with Specs(noisy_specs) as specs:
-        ids = list(specs.ids)[:8]
+        ids = list(specs.ids)[:12]
     found = {}
     for workers in (1, 2):
         out = tmp_path / f"w{workers}.jsonl"
