@@ -46,7 +46,14 @@ def evaluate(dataset_dir: Path, solutions: Path, out: Path, split: str, label: s
         options = dataclasses.replace(options, max_actions=semantic_max_actions)
     if semantic_max_nodes is not None:
         options = dataclasses.replace(options, max_nodes=semantic_max_nodes)
+    from plans_py.evaluate.solutions import check_dataset_identity
+    from plans_py.guards import check_output, dataset_files
+    from plans_py.identity import dataset_identity
+
+    check_output(out, "results", [*dataset_files(dataset_dir), solutions, f"{solutions}.meta.json"])
     parsed = read_solutions(solutions)
+    identity = dataset_identity(dataset_dir)
+    check_dataset_identity(solutions, dataset_dir, identity)
     with Dataset(dataset_dir) as dataset:
         num_split = len(dataset.split(split))
         check_ids(dataset, parsed, split)  # before the progress bar, so an error is one clean line
@@ -60,6 +67,7 @@ def evaluate(dataset_dir: Path, solutions: Path, out: Path, split: str, label: s
         "provenance": provenance(
             "plans evaluate",
             dataset=str(dataset_dir),
+            dataset_identity=identity,
             env=env,
             split=split,
             solutions=str(solutions),

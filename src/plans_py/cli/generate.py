@@ -9,6 +9,7 @@ import click
 
 from plans_py.cli.common import Progress, read_config_table
 from plans_py.data.defaults import KarelDatasetConfig
+from plans_py.guards import check_dataset_dir
 
 DEFAULTS = KarelDatasetConfig()
 
@@ -49,6 +50,7 @@ def karel(out_dir: Path, config_path: Path | None, workers: int, **flags) -> Non
     values = {key: value for key, value in table.items() if key != "env"}
     values.update({key: value for key, value in flags.items() if value is not None})
     config = KarelDatasetConfig(**values)
+    check_dataset_dir(out_dir)
     start = time.perf_counter()
     bar = Progress(config.num_total, "generate karel")
     try:

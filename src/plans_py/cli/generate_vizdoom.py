@@ -9,6 +9,7 @@ import click
 
 from plans_py.cli.common import Progress, read_config_table
 from plans_py.data.defaults import VizdoomDatasetConfig
+from plans_py.guards import check_dataset_dir
 
 DATASET_KEYS = {"num_train", "num_test", "num_val", "seed", "max_demo_length", "min_demo_length",
                 "max_program_length", "num_demo_per_program", "num_test_demo_per_program", "env", "variant", "num_k"}
@@ -40,6 +41,7 @@ def _command(variant: str, name: str, summary: str):
         values = {k: v for k, v in table.items() if k not in ("env", "variant", "num_k")}
         values.update({k: v for k, v in flags.items() if v is not None})
         config = VizdoomDatasetConfig.for_variant(variant, **values)
+        check_dataset_dir(out_dir)
         start = time.perf_counter()
         bar = Progress(config.num_total, f"generate {name}")
         try:

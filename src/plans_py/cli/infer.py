@@ -33,6 +33,11 @@ def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, spli
         raise click.UsageError("give either RUN_DIR (a trained network) or --oracle, not both or neither")
     if not oracle and noise:
         raise click.UsageError("--noise is for --oracle specs only")
+    from plans_py.guards import check_output, dataset_files, run_files
+
+    inputs = [*dataset_files(dataset_dir), *(run_files(run_dir) if run_dir is not None else [])]
+    check_output(out, "specs", inputs)
+    check_output(f"{out}.summary.json", "json", inputs, option="--out (its .summary.json)")
     with _bar() as bar:
         if oracle:
             from plans_py.synth.oracle import oracle_specs

@@ -30,9 +30,11 @@ def train(dataset_dir: Path, run_dir: Path, config_file: Path | None, arch: str 
     """
     from tqdm import tqdm
 
+    from plans_py.guards import check_run_dir
     from plans_py.neural.train import TrainConfig, read_config
     from plans_py.neural.train import train as run_training
 
+    check_run_dir(run_dir, dataset_dir)
     config = read_config(config_file) if config_file else TrainConfig()
     config = config.replace(arch=arch, steps=steps, batch_size=batch_size, device=device, seed=seed)
     bar = tqdm(total=config.steps, desc=f"train {config.arch}", unit="step", dynamic_ncols=True)

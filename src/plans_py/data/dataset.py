@@ -184,6 +184,14 @@ class Dataset:
             raise DatasetError(
                 f"{where}: field '{prefix}s_h_len' has shape {list(lengths.shape)}, expected [{expected}]"
             )
+        if (lengths < 1).any():
+            # A demonstration holds at least its initial state; a 0 would make slices like
+            # actions[:length - 1] take the whole padded row.
+            bad = int(np.flatnonzero(lengths < 1)[0])
+            raise DatasetError(
+                f"{where}: field '{prefix}s_h_len' is {int(lengths[bad])} for demo {bad}; "
+                "expected >= 1 (states per demonstration)"
+            )
         longest = int(lengths.max())
         if actions.ndim != 2 or actions.shape[0] != expected or actions.shape[1] < longest - 1:
             raise DatasetError(

@@ -110,3 +110,29 @@ def read_solutions(path: str | Path) -> SolutionsFile:
     if not solutions:
         raise SolutionsError(f"{path}: holds no solution records")
     return SolutionsFile(path, tuple(solutions), provenance)
+
+
+def recorded_dataset_identity(path: str | Path) -> str | None:
+    """The identity of the dataset the solutions' specs came from, as `plans solve` recorded it in
+    `<path>.meta.json` (field 'dataset_identity'); None for files without it (older or hand-made)."""
+    meta = Path(f"{path}.meta.json")
+    if not meta.is_file():
+        return None
+    try:
+        value = json.loads(meta.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        raise SolutionsError(f"{meta}: not valid JSON; expected the meta file of `plans solve`") from None
+    identity = value.get("dataset_identity") if isinstance(value, dict) else None
+    if identity is not None and not isinstance(identity, str):
+        raise SolutionsError(f"{meta}: field 'dataset_identity' must be a string, got {identity!r}")
+    return identity
+
+
+def check_dataset_identity(path: str | Path, dataset_dir: str | Path, identity: str) -> None:
+    """Refuse solutions whose specs were inferred from another dataset than `dataset_dir` (identity)."""
+    recorded = recorded_dataset_identity(path)
+    if recorded is not None and recorded != identity:
+        raise SolutionsError(
+            f"{path}.meta.json: field 'dataset_identity' ({recorded[:12]}) is not that of {dataset_dir} "
+            f"({identity[:12]}): these solutions were solved from another dataset's specs"
+        )

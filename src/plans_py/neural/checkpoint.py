@@ -6,6 +6,7 @@ checkpoint or the new one, never half of one.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -65,6 +66,33 @@ def check_compatible(path: Path, state: dict, shapes: Shapes, arch: str | None =
                 f"{path}: checkpoint was trained on data with {field}={getattr(saved, field)}, "
                 f"the dataset has {field}={getattr(shapes, field)}"
             )
+
+
+def check_same_dataset(
+    path: Path, state: dict, dataset_dir: Path, identity: str, log: Callable[[str], None] = lambda _: None,
+) -> str:
+    """Refuse to resume a run trained on another dataset; returns the dataset path the run recorded.
+
+    Checkpoints record `dataset_identity` (identity.dataset_identity). Older ones without it are
+    resumed, with a warning, only when their recorded `dataset` path is `dataset_dir`.
+    """
+    recorded_path = str(state.get("dataset", ""))
+    recorded = state.get("dataset_identity")
+    if recorded is None:
+        if not recorded_path or Path(recorded_path).resolve() != Path(dataset_dir).resolve():
+            raise CheckpointError(
+                f"{path}: field 'dataset' is {recorded_path!r}, not {dataset_dir} (and no 'dataset_identity' "
+                "is recorded); use another --out"
+            )
+        log(f"warning: {path} records no dataset identity (an older checkpoint); resuming on the same path "
+            f"{dataset_dir}, which is not checked to hold the same data")
+        return recorded_path
+    if recorded != identity:
+        raise CheckpointError(
+            f"{path}: field 'dataset_identity' says the run was trained on another dataset ({recorded_path}) "
+            f"than {dataset_dir}; use another --out"
+        )
+    return recorded_path
 
 
 def checkpoint_step(run_dir: Path) -> int | None:

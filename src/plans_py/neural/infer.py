@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from plans_py.identity import dataset_identity
 from plans_py.neural.checkpoint import CHECKPOINT, check_compatible, load_checkpoint, restore
 from plans_py.neural.data import Shapes, load_split
 from plans_py.neural.metrics import exact_demos
@@ -73,7 +74,8 @@ def infer_specs(
     exact_demo_count = exact_program_count = dropped_total = 0
     started = time.perf_counter()
     with SpecsWriter(out, env=data.shapes.env, k=k, source=f"network:{arch}", num_actions=data.shapes.num_actions,
-                     num_perceptions=data.shapes.num_perceptions, provenance=meta) as writer:
+                     num_perceptions=data.shapes.num_perceptions, provenance=meta,
+                     dataset_identity=dataset_identity(dataset_dir)) as writer:
         for begin in range(0, len(data), batch_size):
             rows = np.arange(begin, min(begin + batch_size, len(data)))
             frames, lengths, actions, percepts = to_device(data, rows, torch_device)

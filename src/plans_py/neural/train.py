@@ -22,8 +22,17 @@ import numpy as np
 import torch
 
 from plans_py.files import write_json_atomic, write_text_atomic
+from plans_py.identity import dataset_identity
 from plans_py.neural.augment import AUGMENTATIONS, NUM_SYMMETRIES, augment_batch, check_augmentation
-from plans_py.neural.checkpoint import CONFIG, METRICS, CheckpointError, check_compatible, restore, save_checkpoint
+from plans_py.neural.checkpoint import (
+    CONFIG,
+    METRICS,
+    CheckpointError,
+    check_compatible,
+    check_same_dataset,
+    restore,
+    save_checkpoint,
+)
 from plans_py.neural.checkpoint import load_checkpoint as read_checkpoint
 from plans_py.neural.data import SplitArrays, load_split
 from plans_py.neural.metrics import exact_demos, token_accuracies
@@ -190,6 +199,10 @@ def train(
                     f"{run_dir / 'checkpoint.pt'}: the run was started with {field.name}="
                     f"{getattr(saved, field.name)!r}, not {getattr(config, field.name)!r}; use another --out"
                 )
+    identity = dataset_identity(dataset_dir)
+    recorded_dataset = str(dataset_dir)
+    if state is not None:
+        recorded_dataset = check_same_dataset(run_dir / "checkpoint.pt", state, dataset_dir, identity, log)
     train_split = load_split(dataset_dir, "train", k=config.k)
     val_split = load_split(dataset_dir, "val", k=config.k, limit=config.eval_programs)
     shapes = train_split.shapes
@@ -210,7 +223,7 @@ def train(
     run_dir.mkdir(parents=True, exist_ok=True)
     write_json_atomic(config_path, {
         "config": dataclasses.asdict(config), "shapes": shapes.to_dict(),
-        "provenance": provenance("plans train", dataset=str(dataset_dir)),
+        "provenance": provenance("plans train", dataset=recorded_dataset, dataset_identity=identity),
     })
     metrics_path = run_dir / METRICS
     _trim_metrics(metrics_path, step)
@@ -225,7 +238,9 @@ def train(
     def checkpoint() -> None:
         save_checkpoint(run_dir, {
             "arch": config.arch, "shapes": shapes.to_dict(), "config": dataclasses.asdict(config), "step": step,
-            "model": model.state_dict(), "optimizer": optimizer.state_dict(), "dataset": str(dataset_dir),
+            "model": model.state_dict(), "optimizer": optimizer.state_dict(),
+            # The path the run was started with stays recorded; the identity is what resumes check.
+            "dataset": recorded_dataset, "dataset_identity": identity,
             "elapsed_s": elapsed_before + time.perf_counter() - started,
         })
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from plans_py.data.dataset import Dataset
+from plans_py.identity import dataset_identity
 from plans_py.provenance import provenance
 from plans_py.synth.specs import DemoSpec, ProgramSpec, SpecsWriter, exact_demo_spec
 
@@ -65,7 +66,9 @@ def oracle_specs(
         vocab = dataset.vocab
         source = "oracle" if noise == 0 else f"oracle+noise({noise},seed={seed})"
         prov = provenance("plans infer --oracle", dataset=str(dataset_dir), split=split, k=k, noise=noise, seed=seed)
-        with SpecsWriter(out, dataset.env, k, source, vocab.num_actions, vocab.num_perceptions, prov) as writer:
+        identity = dataset_identity(dataset_dir)
+        with SpecsWriter(out, dataset.env, k, source, vocab.num_actions, vocab.num_perceptions, prov,
+                         dataset_identity=identity) as writer:
             for done, program_id in enumerate(ids, 1):
                 seen = dataset.record(program_id, with_states=False).seen
                 demos = []

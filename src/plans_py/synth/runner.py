@@ -15,6 +15,8 @@ from pathlib import Path
 
 from plans_py.dsl.vocab import vocabulary
 from plans_py.files import write_json_atomic
+from plans_py.guards import KINDS, check_output, complete_lines_are_records, file_kind, same_path
+from plans_py.identity import file_sha256
 from plans_py.provenance import provenance
 from plans_py.synth.backend import Backend
 from plans_py.synth.filtering import FilterConfig
@@ -48,26 +50,72 @@ def default_backend() -> tuple[str, str]:
 
 
 def read_done(out: Path) -> dict[str, dict]:
-    """Results already in `out`, by id; a torn last line (no newline) is cut off the file."""
+    """Results already in `out`, by id; a torn last line (no newline) is cut off the file.
+
+    Nothing is cut before `out` is known to be ours: every complete line must be a solutions record,
+    and a file with no complete record must have the `<out>.meta.json` of `plans solve` beside it
+    (a run killed while writing its first line). Anything else is refused untouched.
+    """
     done: dict[str, dict] = {}
     if not out.exists():
         return done
-    data = out.read_bytes()
+    if out.is_dir():
+        raise ValueError(f"{out}: is a directory; --out names a solutions file")
+    if file_kind(out) in ("empty", "solutions"):
+        data = out.read_bytes()
+    else:
+        data = out.read_bytes() if _meta_kind(out) == "solve-meta" else b""
+        if not data or complete_lines_are_records(data) != 0:
+            raise ValueError(
+                f"{out}: exists and holds {KINDS[file_kind(out)]}, not solutions of `plans solve`; "
+                "refusing to touch it (choose another --out)"
+            )
     complete = data[: data.rfind(b"\n") + 1]
     if len(complete) != len(data):
         with open(out, "r+b") as handle:
             handle.truncate(len(complete))
-    for number, line in enumerate(complete.decode().splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
+    for line in complete.decode().splitlines():
+        if line.strip():
             record = json.loads(line)
-        except json.JSONDecodeError:
-            raise ValueError(f"{out}: line {number} is not JSON; expected one solutions record per line") from None
-        if not isinstance(record, dict) or "id" not in record:
-            raise ValueError(f"{out}: line {number} has no field 'id'")
-        done[record["id"]] = record
+            if "id" in record:
+                done[record["id"]] = record
     return done
+
+
+def _meta_kind(out: Path) -> str | None:
+    meta = Path(f"{out}.meta.json")
+    return file_kind(meta) if meta.is_file() else None
+
+
+def check_same_specs(out: Path, specs_path: str | Path, specs_sha256: str, done: dict[str, dict]) -> None:
+    """Refuse to resume `out` if it was made from other specs: `<out>.meta.json` records their SHA-256.
+
+    A meta file from before the hash was recorded is accepted only when it names the same specs path.
+    """
+    meta_path = Path(f"{out}.meta.json")
+    if not meta_path.exists():
+        if done:
+            raise ValueError(
+                f"{meta_path}: missing, so the specs that made the {len(done)} results in {out} are unknown; "
+                "choose another --out"
+            )
+        return
+    if file_kind(meta_path) != "solve-meta":
+        raise ValueError(f"{meta_path}: not the meta file of `plans solve`; refusing to overwrite it")
+    meta = json.loads(meta_path.read_text())
+    recorded = meta.get("specs_sha256")
+    if recorded is None:
+        if done and not same_path(meta.get("specs", ""), specs_path):
+            raise ValueError(
+                f"{meta_path}: field 'specs' is {meta.get('specs')!r} (no 'specs_sha256' recorded), "
+                f"not {specs_path}; choose another --out"
+            )
+        return
+    if recorded != specs_sha256:
+        raise ValueError(
+            f"{meta_path}: field 'specs_sha256' says {out} was made from other specs than {specs_path} "
+            f"(recorded {recorded[:12]}, now {specs_sha256[:12]}); choose another --out"
+        )
 
 
 # -- worker processes ---------------------------------------------------------------------------------
@@ -98,6 +146,7 @@ def run_solve(
     out = Path(out)
     with Specs(specs_path) as specs:
         env, program_ids, specs_provenance = specs.env, list(specs.ids), specs.provenance
+        dataset_identity = specs.dataset_identity
     vocab = vocabulary(env)
     config = SearchConfig(env, vocab, get_profile(profile), filter_config, timeout_s)
     config.profile.ladder(env)  # fail early on an environment without a ladder
@@ -106,7 +155,11 @@ def run_solve(
         if unknown:
             raise ValueError(f"{specs_path}: no program {unknown[0]!r}")
         program_ids = [i for i in program_ids if i in set(ids)]
+    check_output(out, "solutions", [specs_path], allowed=("other",))  # "other": read_done decides
+    check_output(f"{out}.meta.json", "solve-meta", [specs_path])
+    specs_sha256 = file_sha256(specs_path)
     done = read_done(out)
+    check_same_specs(out, specs_path, specs_sha256, done)
     for record in done.values():
         mine = {"backend": backend, "profile": profile, "filter": filter_config.mode}
         theirs = {key: record.get(key) for key in mine}
@@ -119,7 +172,8 @@ def run_solve(
     if on_start is not None:
         on_start(len(program_ids), len(todo))
     meta = provenance(
-        "plans solve", specs=str(specs_path), specs_provenance=specs_provenance, backend=probe.describe(),
+        "plans solve", specs=str(specs_path), specs_sha256=specs_sha256, dataset_identity=dataset_identity,
+        specs_provenance=specs_provenance, backend=probe.describe(),
         profile=profile, filter=filter_config.__dict__ | {"proportions": list(filter_config.proportions)},
         timeout_s=timeout_s, workers=workers, keys=list(RESULT_KEYS),
         backend_choice=backend_choice or f"--backend {backend}",

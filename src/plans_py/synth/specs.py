@@ -7,7 +7,8 @@ probability of the chosen class) of every one of those tokens. `plans infer` (ne
 in docs/specs.md.
 
 HDF5 layout: root attributes `format` ("plans-specs/1"), `env`, `k`, `source`, `num_actions`,
-`num_perceptions`, `provenance` (JSON); one group per program id, holding ragged arrays
+`num_perceptions`, `provenance` (JSON), `dataset_identity` (identity.dataset_identity of the dataset
+the specs were inferred from; absent in older files); one group per program id, holding ragged arrays
 
     demo_index       int16   [m]          which seen demonstration of the dataset each entry is
     num_actions      int16   [m]          n_j
@@ -29,6 +30,8 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+
+from plans_py.dsl.vocab import VOCABULARIES
 
 FORMAT = "plans-specs/1"
 FIELDS = ("demo_index", "num_actions", "actions", "action_conf", "perceptions", "perception_conf")
@@ -84,7 +87,7 @@ class SpecsWriter:
 
     def __init__(
         self, path: str | Path, env: str, k: int, source: str, num_actions: int, num_perceptions: int,
-        provenance: dict | None = None,
+        provenance: dict | None = None, dataset_identity: str | None = None,
     ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -92,6 +95,8 @@ class SpecsWriter:
         self.file = h5py.File(self._tmp, "w")
         attrs = {"format": FORMAT, "env": env, "k": k, "source": source, "num_actions": num_actions,
                  "num_perceptions": num_perceptions, "provenance": json.dumps(provenance or {}, default=str)}
+        if dataset_identity is not None:
+            attrs["dataset_identity"] = dataset_identity
         self.file.attrs.update(attrs)
         self.num_perceptions = num_perceptions
 
@@ -148,7 +153,16 @@ class Specs:
         self.source = str(attrs["source"])
         self.num_actions = int(attrs["num_actions"])
         self.num_perceptions = int(attrs["num_perceptions"])
+        # The solver indexes the environment's action list with these ids, so a count that differs
+        # from the vocabulary's would let out-of-range ids through as "valid".
+        expected = VOCABULARIES[self.env].num_actions if self.env in VOCABULARIES else None
+        if expected is not None and self.num_actions != expected:
+            raise SpecsError(
+                f"{self.path}: attribute 'num_actions' is {self.num_actions}; the {self.env} vocabulary has {expected}"
+            )
         self.provenance = json.loads(attrs["provenance"])
+        identity = attrs.get("dataset_identity")
+        self.dataset_identity: str | None = None if identity is None else str(identity)
         self.ids: list[str] = list(self.file.keys())
 
     def __len__(self) -> int:
@@ -162,6 +176,12 @@ class Specs:
             if name not in group:
                 raise SpecsError(f"{self.path}: group {program_id!r}: field {name!r} is missing")
         data = {name: group[name][()] for name in FIELDS}
+        bad = (data["actions"] < 0) | (data["actions"] >= self.num_actions)
+        if bad.any():
+            raise SpecsError(
+                f"{self.path}: group {program_id!r}: field 'actions' holds action id {int(data['actions'][bad][0])}; "
+                f"expected 0..{self.num_actions - 1} (attribute 'num_actions')"
+            )
         demos = []
         a = s = 0
         for index, n in zip(data["demo_index"].tolist(), data["num_actions"].tolist(), strict=True):
