@@ -16,7 +16,7 @@ from plans_py.cli.common import USER_ERRORS
 from plans_py.data.dataset import Dataset, DatasetError
 from plans_py.data.defaults import KarelDatasetConfig
 from plans_py.data.karel_dataset import generate_dataset
-from plans_py.guards import OutputError, check_output, file_kind
+from plans_py.guards import OutputError, check_output, check_run_dir, file_kind
 from plans_py.identity import dataset_identity
 from plans_py.synth.oracle import oracle_specs
 from plans_py.synth.runner import read_done, run_solve
@@ -194,6 +194,7 @@ def test_train_refuses_to_resume_on_another_dataset(dataset, other_dataset, tmp_
 
     run = tmp_path / "run"
     train(dataset, run, tiny_train(1))
+    check_run_dir(run, dataset)  # our own run directory passes the guard of `plans train --out`
     with pytest.raises(CheckpointError, match="dataset_identity"):
         train(other_dataset, run, tiny_train(2))
     state = load_checkpoint(run)
