@@ -27,7 +27,7 @@ def test_defaults_and_solve_runs(tmp_path):
         ("[solve]\nfilters = ['sometimes']\n", "[solve] filters = ['sometimes']: expected a list drawn from"),
         ("[experiment]\nenv = 'doom'\n", "[experiment] env = 'doom'"),
         ("[infer]\nk = 0\n", "[infer] k = [0]"),
-        ("[solve]\ntimeout = -1\n", "a positive number"),
+        ("[solve]\ntimeout = -1\n", "a finite number > 0"),
         ("[experiment\n", "not valid TOML"),
     ],
 )

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import click
 
+from plans_py.config_values import Table, read_table
 from plans_py.data.dataset import DatasetError
 
 # Errors whose message already tells the user what is wrong and where: shown as one line.
@@ -44,19 +46,39 @@ class Progress:
         self.bar.close()
 
 
-def read_config_table(path, table: str, allowed: set[str]) -> dict:
-    """One table of a TOML config (configs/*.toml), or {} without a path; unknown keys are errors."""
+def dataset_table(path: Path | None) -> Table:
+    """The [dataset] table of a config file, or an empty one without a file (its keys are checked by
+    plans_py.data.dataset_config, per environment)."""
     if path is None:
-        return {}
-    import tomllib
+        return Table(Path("(no --config)"), "dataset")
+    return read_table(path, "dataset", None)
 
-    try:
-        values = tomllib.loads(path.read_text()).get(table, {})
-    except tomllib.TOMLDecodeError as error:
-        raise ValueError(f"{path}: not valid TOML ({error})") from None
-    unknown = sorted(set(values) - allowed)
-    if unknown:
-        raise ValueError(
-            f"{path}: [{table}] has unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}"
-        )
-    return values
+
+class FiniteFloat(click.ParamType):
+    """A finite number above `minimum`: click's FloatRange lets inf through (a solver timeout that never
+    fires) and reports nan without naming the option."""
+
+    name = "number"
+
+    def __init__(self, minimum: float) -> None:
+        self.minimum = minimum
+
+    def convert(self, value, param, ctx) -> float:
+        import math
+
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        if not math.isfinite(number) or number <= self.minimum:
+            self.fail(f"{value!r}: expected a finite number > {self.minimum:g}", param, ctx)
+        return number
+
+
+def check_device_option(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+    """--device: refused at once when torch could not use it, instead of a traceback after loading data."""
+    from plans_py.config_values import check_device
+
+    if value is not None and (expected := check_device(value)) is not None:
+        raise click.BadParameter(f"{value!r}: expected {expected}", ctx, param)
+    return value

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from plans_py.cli.common import Progress, read_config_table
+from plans_py.cli.common import Progress, dataset_table
 from plans_py.data.defaults import KarelDatasetConfig
 
 DEFAULTS = KarelDatasetConfig()
@@ -41,14 +41,11 @@ def karel(out_dir: Path, config_path: Path | None, workers: int, **flags) -> Non
     Each program has 10 seen and 5 unseen demonstrations with their states (8x8x16 booleans), actions
     and perceptions; splits are id.txt blocks train/test/val in that order.
     """
+    from plans_py.data.dataset_config import dataset_config
     from plans_py.data.karel_dataset import generate_dataset
 
-    table = read_config_table(config_path, "dataset", {"env", "num_train", "num_test", "num_val", "seed"})
-    if table.get("env", "karel") != "karel":
-        raise ValueError(f"{config_path}: [dataset] env is {table['env']!r}; this command makes 'karel'")
-    values = {key: value for key, value in table.items() if key != "env"}
-    values.update({key: value for key, value in flags.items() if value is not None})
-    config = KarelDatasetConfig(**values)
+    # Checked before generate_dataset creates anything, so a bad value leaves no output behind.
+    config = dataset_config(dataset_table(config_path), "karel", flags)
     start = time.perf_counter()
     bar = Progress(config.num_total, "generate karel")
     try:

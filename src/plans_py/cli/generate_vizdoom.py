@@ -7,11 +7,8 @@ from pathlib import Path
 
 import click
 
-from plans_py.cli.common import Progress, read_config_table
+from plans_py.cli.common import Progress, dataset_table
 from plans_py.data.defaults import VizdoomDatasetConfig
-
-DATASET_KEYS = {"num_train", "num_test", "num_val", "seed", "max_demo_length", "min_demo_length",
-                "max_program_length", "num_demo_per_program", "num_test_demo_per_program", "env", "variant", "num_k"}
 
 
 def _command(variant: str, name: str, summary: str):
@@ -30,16 +27,11 @@ def _command(variant: str, name: str, summary: str):
     @click.option("--workers", type=click.IntRange(1), default=1, show_default=True,
                   help="Worker processes, one engine each; the dataset is the same for any number.")
     def command(out_dir: Path, config_path: Path | None, workers: int, **flags) -> None:
+        from plans_py.data.dataset_config import dataset_config
         from plans_py.data.vizdoom_dataset import generate_dataset
         from plans_py.envs.vizdoom import EngineUnavailable
 
-        table = read_config_table(config_path, "dataset", DATASET_KEYS)
-        expected_env = "vizdoom" if variant == "main" else "vizdoom-ifelse"
-        if table.get("env", expected_env) != expected_env:
-            raise ValueError(f"{config_path}: [dataset] env is {table['env']!r}; this command makes {expected_env!r}")
-        values = {k: v for k, v in table.items() if k not in ("env", "variant", "num_k")}
-        values.update({k: v for k, v in flags.items() if v is not None})
-        config = VizdoomDatasetConfig.for_variant(variant, **values)
+        config = dataset_config(dataset_table(config_path), name, flags)
         start = time.perf_counter()
         bar = Progress(config.num_total, f"generate {name}")
         try:

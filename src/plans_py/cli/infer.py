@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from plans_py.cli.common import check_device_option
+
 
 @click.command()
 @click.argument("dataset_dir", type=click.Path(file_okay=False, path_type=Path))
@@ -15,7 +17,8 @@ import click
 @click.option("--split", type=click.Choice(("train", "test", "val")), default="test", show_default=True)
 @click.option("--k", type=click.IntRange(1), default=None, help="Seen demonstrations per program (default: all).")
 @click.option("--batch-size", type=click.IntRange(1), default=32, show_default=True, help="Network inference only.")
-@click.option("--device", default="cpu", show_default=True, help="Network inference only (cpu, cuda, ...).")
+@click.option("--device", default="cpu", show_default=True, callback=check_device_option,
+              help="Network inference only (cpu, cuda, cuda:N).")
 @click.option("--noise", type=click.FloatRange(0, 1, max_open=True), default=0.0, show_default=True,
               help="--oracle only: corrupt each token with this probability, with a low confidence.")
 @click.option("--seed", type=int, default=0, show_default=True, help="--oracle only: seed of the noise.")

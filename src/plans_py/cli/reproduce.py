@@ -24,17 +24,20 @@ def reproduce(config_path: Path, run_dir: Path, dry_run: bool, stop_after: str |
     Stages whose outputs exist and are complete are skipped, so an interrupted run re-run with the same
     command finishes without redoing them and gives the same results.json.
     """
-    from plans_py.reproduce.config import load_config
+    from plans_py.reproduce.config import check_demo_counts, load_config
     from plans_py.reproduce.report import summary_table, write_report
-    from plans_py.reproduce.stages import clean_incomplete, prepare_run_dir, run_stages, stages
+    from plans_py.reproduce.stages import check_run_dir, clean_incomplete, prepare_run_dir, run_stages, stages
 
+    # Everything that can be checked before a stage runs is checked here, --dry-run included.
     config = load_config(config_path)
+    check_demo_counts(config, run_dir)
     stage_list = stages(config, run_dir)
+    check_run_dir(config, run_dir, stage_list)
     if dry_run:
         for stage in stage_list:
             click.echo(f"{'done' if stage.complete() else 'todo'}  {stage.name}")
         return
-    prepare_run_dir(config, run_dir)
+    prepare_run_dir(config, run_dir, stage_list)
     clean_incomplete(run_dir)
     timing_path = run_dir / "timing.json"
     timing = json.loads(timing_path.read_text()) if timing_path.exists() else {"stages_s": {}}

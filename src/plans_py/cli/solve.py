@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from plans_py.cli.common import Progress
+from plans_py.cli.common import FiniteFloat, Progress
 from plans_py.synth.filtering import ACTION_THRESHOLD, FILTER_MODES, PERCEPTION_THRESHOLD, FilterConfig
 from plans_py.synth.runner import BACKENDS
 from plans_py.synth.sketches import PROFILES
@@ -26,7 +26,7 @@ from plans_py.synth.sketches import PROFILES
               help="paper: the paper's ladders with real loop semantics; plans2020: the original code's "
               "bounds (bodies <= 3 actions, <= 4 loop iterations, silent exit).")
 @click.option("--workers", type=click.IntRange(1), default=1, show_default=True, help="Programs solved in parallel.")
-@click.option("--timeout", "timeout_s", type=click.FloatRange(min=0, min_open=True), default=60.0, show_default=True,
+@click.option("--timeout", "timeout_s", type=FiniteFloat(0), default=60.0, show_default=True,
               help="Seconds per solver query; a stuck Rosette worker is killed and replaced.")
 @click.option("--action-threshold", type=click.FloatRange(0, 1), default=ACTION_THRESHOLD, show_default=True)
 @click.option("--perception-threshold", type=click.FloatRange(0, 1), default=PERCEPTION_THRESHOLD, show_default=True,

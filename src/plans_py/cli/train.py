@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from plans_py.cli.common import check_device_option
 from plans_py.neural.model import ARCHITECTURES
 
 
@@ -18,7 +19,8 @@ from plans_py.neural.model import ARCHITECTURES
 @click.option("--arch", type=click.Choice(ARCHITECTURES), help="plans (the paper's seq2seq, default) or aligned.")
 @click.option("--steps", type=click.IntRange(1), help="Total training steps (default 10000).")
 @click.option("--batch-size", type=click.IntRange(1), help="Programs per step, k demos each (default 32).")
-@click.option("--device", help="cpu (default) or cuda; CUDA trains under bf16 autocast.")
+@click.option("--device", callback=check_device_option,
+              help="cpu (default), cuda or cuda:N; CUDA trains under bf16 autocast.")
 @click.option("--seed", type=int, help="Seed of initialisation and batch order (default 0).")
 def train(dataset_dir: Path, run_dir: Path, config_file: Path | None, arch: str | None, steps: int | None,
           batch_size: int | None, device: str | None, seed: int | None) -> None:

@@ -13,7 +13,6 @@ import contextlib
 import csv
 import dataclasses
 import time
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +20,18 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from plans_py.config_values import (
+    ConfigValueError,
+    Table,
+    check_device,
+    check_keys,
+    expect_choice,
+    expect_device,
+    expect_float,
+    expect_int,
+    is_int,
+    read_table,
+)
 from plans_py.files import write_json_atomic, write_text_atomic
 from plans_py.neural.augment import AUGMENTATIONS, NUM_SYMMETRIES, augment_batch, check_augmentation
 from plans_py.neural.checkpoint import CONFIG, METRICS, CheckpointError, check_compatible, restore, save_checkpoint
@@ -34,6 +45,9 @@ METRIC_FIELDS = (
     "step", "loss", "action_loss", "perception_loss", "action_acc", "perception_acc",
     "val_action_acc", "val_perception_acc", "val_exact_demo", "demos_per_s", "elapsed_s",
 )
+
+
+_POSITIVE_INTS = ("steps", "batch_size", "k", "checkpoint_every", "log_every", "eval_every", "eval_programs")
 
 
 class TrainConfigError(ValueError):
@@ -65,37 +79,47 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.arch not in ARCHITECTURES:
             raise TrainConfigError(f"arch is {self.arch!r}; expected one of {', '.join(ARCHITECTURES)}")
-        for name in ("steps", "batch_size", "k", "checkpoint_every", "log_every", "eval_every", "eval_programs"):
+        for name in _POSITIVE_INTS:
+            # bool is an int in Python: `steps=True` would otherwise train for one step.
+            if not is_int(getattr(self, name)):
+                raise TrainConfigError(f"{name} must be an integer, got {getattr(self, name)!r}")
             if getattr(self, name) < 1:
                 raise TrainConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         if not 0.0 <= self.lr_decay_start <= 1.0:
             raise TrainConfigError(f"lr_decay_start must be within [0, 1], got {self.lr_decay_start}")
         if self.augment not in AUGMENTATIONS:
             raise TrainConfigError(f"augment is {self.augment!r}; expected one of {', '.join(AUGMENTATIONS)}")
-        if self.device not in ("cpu", "cuda") and not self.device.startswith("cuda:"):
-            raise TrainConfigError(f"device is {self.device!r}; expected cpu or cuda")
+        if (expected := check_device(self.device)) is not None:
+            raise TrainConfigError(f"device is {self.device!r}; expected {expected}")
 
     def replace(self, **changes) -> TrainConfig:
         return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
 
 
+def train_table_values(table: Table) -> dict:
+    """The [train] table's values, each checked for its type and range (unknown keys are errors), so that
+    `plans reproduce` can refuse a bad [train] table before its first stage, not when training starts."""
+    known = [f.name for f in dataclasses.fields(TrainConfig)]
+    check_keys(table, known)
+    values = {name: expect_int(table, name, None, minimum=1) for name in _POSITIVE_INTS}
+    values.update(
+        arch=expect_choice(table, "arch", ARCHITECTURES, None),
+        augment=expect_choice(table, "augment", AUGMENTATIONS, None),
+        lr=expect_float(table, "lr", None, minimum=0, min_open=True),
+        lr_decay_start=expect_float(table, "lr_decay_start", None, minimum=0, maximum=1),
+        clip_norm=expect_float(table, "clip_norm", None, minimum=0, min_open=True),
+        seed=expect_int(table, "seed", None, minimum=0),
+        device=expect_device(table, "device", None),
+    )
+    return {name: value for name, value in values.items() if value is not None}
+
+
 def read_config(path: Path) -> TrainConfig:
     """The [train] table of a TOML file (other tables, e.g. [dataset] or [solve], are ignored)."""
     try:
-        data = tomllib.loads(Path(path).read_text())
-    except (OSError, tomllib.TOMLDecodeError) as error:
-        raise TrainConfigError(f"{path}: cannot read the config ({error})") from None
-    table = data.get("train", {})
-    if not isinstance(table, dict):
-        raise TrainConfigError(f"{path}: 'train' must be a table")
-    known = {f.name: f.type for f in dataclasses.fields(TrainConfig)}
-    for key in table:
-        if key not in known:
-            raise TrainConfigError(f"{path}: [train] has unknown key {key!r}; known: {', '.join(known)}")
-    try:
-        return TrainConfig(**table)
-    except TypeError as error:
-        raise TrainConfigError(f"{path}: [train]: {error}") from None
+        return TrainConfig(**train_table_values(read_table(path, "train", None)))
+    except ConfigValueError as error:
+        raise TrainConfigError(str(error)) from None
 
 
 def resolve_device(name: str) -> torch.device:

@@ -6,10 +6,24 @@ file's [train] table. Unknown keys are errors (a typo must not silently fall bac
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from plans_py.config_values import (
+    ConfigValueError,
+    expect_bool,
+    expect_choice,
+    expect_choice_list,
+    expect_device,
+    expect_float,
+    expect_int,
+    expect_int_list,
+    expect_str,
+    read_toml,
+    table_of,
+)
+from plans_py.data.dataset_config import dataset_config, num_seen_demos
 
 ENVS = ("karel", "vizdoom", "vizdoom-ifelse")
 FILTERS = ("none", "static", "dynamic")
@@ -17,8 +31,8 @@ BACKENDS = ("auto", "rosette", "z3")
 PROFILES = ("paper", "plans2020")
 
 
-class ConfigError(ValueError):
-    """A config file that cannot be run; the message names the file, table and key."""
+# A config file that cannot be run; the message names the file, table and key.
+ConfigError = ConfigValueError
 
 
 @dataclass(frozen=True)
@@ -43,75 +57,79 @@ class ExperimentConfig:
 
 
 _TABLES = {
-    "experiment": {"name", "env", "seeds", "device"},
-    "dataset": None,  # passed to `plans generate`; checked there
-    "train": None,  # read by `plans train --config`; checked there
-    "infer": {"split", "k", "batch_size", "oracle"},
-    "solve": {"filters", "backend", "profile", "timeout", "workers"},
+    "experiment": ("name", "env", "seeds", "device"),
+    "dataset": None,  # keys depend on the env: plans_py.data.dataset_config
+    "train": None,  # plans_py.neural.train.train_table_values
+    "infer": ("split", "k", "batch_size", "oracle"),
+    "solve": ("filters", "backend", "profile", "timeout", "workers"),
 }
-
-
-def _expect(path: Path, table: str, key: str, value: Any, ok: bool, expected: str) -> None:
-    if not ok:
-        raise ConfigError(f"{path}: [{table}] {key} = {value!r}: expected {expected}")
+SPLITS = ("train", "test", "val")
 
 
 def load_config(path: str | Path) -> ExperimentConfig:
+    """The whole config, every table's keys, types and ranges checked, so that `--dry-run` and the first
+    stage refuse what would otherwise fail hours later at its own stage."""
     path = Path(path)
     if not path.exists():
         raise ConfigError(f"{path}: no such config file (see configs/ for examples)")
-    try:
-        raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as error:
-        raise ConfigError(f"{path}: not valid TOML ({error})") from None
-    for table, value in raw.items():
-        if table not in _TABLES:
-            raise ConfigError(f"{path}: unknown table [{table}]; expected {', '.join(f'[{t}]' for t in _TABLES)}")
-        allowed = _TABLES[table]
-        if allowed is not None:
-            for key in value:
-                if key not in allowed:
-                    raise ConfigError(f"{path}: [{table}] unknown key {key!r}; expected one of {sorted(allowed)}")
-    experiment = raw.get("experiment", {})
-    infer = raw.get("infer", {})
-    solve = raw.get("solve", {})
-    env = experiment.get("env", "karel")
-    _expect(path, "experiment", "env", env, env in ENVS, f"one of {ENVS}")
-    seeds = experiment.get("seeds", [0])
+    raw = read_toml(path)
+    for name in raw:
+        if name not in _TABLES:
+            raise ConfigError(f"{path}: unknown table [{name}]; expected {', '.join(f'[{t}]' for t in _TABLES)}")
+    tables = {name: table_of(path, raw, name, allowed) for name, allowed in _TABLES.items()}
+    experiment, infer, solve = tables["experiment"], tables["infer"], tables["solve"]
+    env = expect_choice(experiment, "env", ENVS, "karel")
     # An empty list trains no network: an oracle-only experiment (the ceiling of the pipeline).
-    _expect(path, "experiment", "seeds", seeds,
-            isinstance(seeds, list) and all(isinstance(s, int) for s in seeds), "a list of integers")
-    if not seeds and not infer.get("oracle", True):
+    seeds = expect_int_list(experiment, "seeds", [0], minimum=0)
+    oracle = expect_bool(infer, "oracle", True)
+    if not seeds and not oracle:
         raise ConfigError(f"{path}: [experiment] seeds = [] trains no network, so [infer] oracle must be true")
-    ks = infer.get("k", [10])
-    ks = [ks] if isinstance(ks, int) else ks
-    _expect(path, "infer", "k", ks, isinstance(ks, list) and ks and all(isinstance(k, int) and k > 0 for k in ks),
-            "a positive integer or a list of them")
-    filters = solve.get("filters", list(FILTERS))
-    _expect(path, "solve", "filters", filters, isinstance(filters, list) and filters and set(filters) <= set(FILTERS),
-            f"a list drawn from {FILTERS}")
-    backend = solve.get("backend", "auto")
-    _expect(path, "solve", "backend", backend, backend in BACKENDS, f"one of {BACKENDS}")
-    profile = solve.get("profile", "paper")
-    _expect(path, "solve", "profile", profile, profile in PROFILES, f"one of {PROFILES}")
-    timeout = solve.get("timeout", 30)
-    _expect(path, "solve", "timeout", timeout, isinstance(timeout, int | float) and timeout > 0, "a positive number")
+    dataset_config(tables["dataset"], env)  # the generate stage's checks, now rather than at that stage
+    from plans_py.neural.train import train_table_values  # imports torch: only once the cheap checks passed
+
+    train_values = train_table_values(tables["train"])
     return ExperimentConfig(
         path=path,
-        name=experiment.get("name", path.stem),
+        name=expect_str(experiment, "name", path.stem),
         env=env,
         seeds=tuple(seeds),
-        dataset=dict(raw.get("dataset", {})),
-        train=dict(raw.get("train", {})),
-        infer_split=infer.get("split", "test"),
-        infer_k=tuple(ks),
-        infer_batch_size=int(infer.get("batch_size", 32)),
-        oracle=bool(infer.get("oracle", True)),
-        filters=tuple(filters),
-        backend=backend,
-        profile=profile,
-        timeout=float(timeout),
-        solve_workers=int(solve.get("workers", 2)),
-        device=experiment.get("device", "cpu"),
+        dataset=dict(tables["dataset"].values),
+        train=dict(train_values),
+        infer_split=expect_choice(infer, "split", SPLITS, "test"),
+        infer_k=tuple(expect_int_list(infer, "k", [10], minimum=1, scalar_ok=True, empty_ok=False)),
+        infer_batch_size=expect_int(infer, "batch_size", 32, minimum=1),
+        oracle=oracle,
+        filters=tuple(expect_choice_list(solve, "filters", FILTERS, list(FILTERS))),
+        backend=expect_choice(solve, "backend", BACKENDS, "auto"),
+        profile=expect_choice(solve, "profile", PROFILES, "paper"),
+        timeout=expect_float(solve, "timeout", 30.0, minimum=0, min_open=True),
+        solve_workers=expect_int(solve, "workers", 2, minimum=1),
+        device=expect_device(experiment, "device", "cpu"),
         raw=raw,
     )
+
+
+def check_demo_counts(config: ExperimentConfig, run_dir: Path) -> None:
+    """[infer] k and [train] k ask for at most as many seen demonstrations as the dataset has: the
+    generated dataset's own count where RUN_DIR/dataset exists, else what [dataset] will make."""
+    from plans_py.data.dataset import DATA_FILE, Dataset
+
+    dataset_dir = run_dir / "dataset"
+    if (dataset_dir / "generation.json").exists() and (dataset_dir / DATA_FILE).exists():
+        with Dataset(dataset_dir) as dataset:
+            available, source = dataset.num_seen, f"{dataset_dir} has"
+    else:
+        table = table_of(config.path, config.raw, "dataset", None)
+        available, source = num_seen_demos(table, config.env), f"[dataset] makes {config.env} programs with"
+    from plans_py.neural.train import TrainConfig
+
+    train_k = config.train.get("k", TrainConfig().k)
+    for table, key, values in (("infer", "k", config.infer_k), ("train", "k", (train_k,))):
+        if table == "train" and not config.seeds:
+            continue  # no network is trained
+        too_many = [k for k in values if k > available]
+        if too_many:
+            raise ConfigError(
+                f"{config.path}: [{table}] {key} = {too_many[0]}: expected at most {available} "
+                f"({source} {available} seen demonstrations per program)"
+            )

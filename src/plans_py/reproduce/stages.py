@@ -3,7 +3,8 @@
 A stage is skipped when its output is complete; every command it runs is itself resumable and writes
 atomically, so an interrupted run re-run with the same config finishes the same way. Layout of RUN_DIR:
 
-    config.toml                      copy of the config (a different config in the same RUN_DIR is refused)
+    config.toml                      copy of the config the last run used (the stages read it)
+    stages.json                      per stage, the config values it depends on (see prepare_run_dir)
     dataset/                         plans generate
     models/seed_S/                   plans train            (one per seed)
     specs/oracle_kK.h5               plans infer --oracle   (ground truth: the ceiling)
@@ -20,10 +21,11 @@ import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from plans_py.files import write_json_atomic, write_text_atomic
 from plans_py.reproduce.config import ConfigError, ExperimentConfig
 
 GENERATE_COMMANDS = {"karel": "karel", "vizdoom": "vizdoom", "vizdoom-ifelse": "vizdoom-ifelse"}
@@ -35,6 +37,9 @@ class Stage:
     output: Path
     command: tuple[str, ...]
     complete: Callable[[], bool]
+    # The config values this stage's output depends on ("[table] key" -> value), its inputs' included:
+    # once the stage is complete they may not change (prepare_run_dir).
+    settings: Mapping[str, object] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -83,26 +88,36 @@ def stages(config: ExperimentConfig, run_dir: Path) -> list[Stage]:
     dataset = run_dir / "dataset"
     out: list[Stage] = []
     generate = ["generate", GENERATE_COMMANDS[config.env], str(dataset), "--config", str(run_dir / "config.toml")]
-    out.append(Stage("generate", dataset, plans_command(*generate), lambda: (dataset / "generation.json").exists()))
+    generated = {"[experiment] env": config.env, **_table(config, "dataset")}
+    out.append(Stage("generate", dataset, plans_command(*generate), lambda: (dataset / "generation.json").exists(),
+                     generated))
+    trained = {seed: {**generated, **_table(config, "train"), "[experiment] device": config.device, "seed": seed}
+               for seed in config.seeds}
     for seed in config.seeds:
         model = run_dir / "models" / f"seed_{seed}"
         command = ["train", str(dataset), "--out", str(model), "--config", str(run_dir / "config.toml"),
                    "--seed", str(seed), "--device", config.device]
         steps = int(config.train.get("steps", 0)) or None
-        out.append(Stage(f"train seed {seed}", model, plans_command(*command), _train_complete(model, steps)))
+        out.append(Stage(f"train seed {seed}", model, plans_command(*command), _train_complete(model, steps),
+                         trained[seed]))
+    inferred: dict[str, dict[str, object]] = {}
     for k in config.infer_k:
         common = ["--split", config.infer_split, "--k", str(k)]
         if config.oracle:
             specs = run_dir / "specs" / f"oracle_k{k}.h5"
+            inferred[f"oracle_k{k}"] = {**generated, "[infer] split": config.infer_split, "k": k}
             out.append(Stage(f"infer oracle k={k}", specs,
                              plans_command("infer", str(dataset), "--oracle", *common, "--out", str(specs)),
-                             specs.exists))
+                             specs.exists, inferred[f"oracle_k{k}"]))
         for seed in config.seeds:
             specs = run_dir / "specs" / f"seed_{seed}_k{k}.h5"
             model = run_dir / "models" / f"seed_{seed}"
             command = ["infer", str(dataset), str(model), *common, "--batch-size", str(config.infer_batch_size),
                        "--device", config.device, "--out", str(specs)]
-            out.append(Stage(f"infer seed {seed} k={k}", specs, plans_command(*command), specs.exists))
+            inferred[f"seed_{seed}_k{k}"] = {**trained[seed], "[infer] split": config.infer_split,
+                                             "[infer] batch_size": config.infer_batch_size, "k": k}
+            out.append(Stage(f"infer seed {seed} k={k}", specs, plans_command(*command), specs.exists,
+                             inferred[f"seed_{seed}_k{k}"]))
     # "auto" leaves the choice to `plans solve`: Rosette where installed, else Z3 (printed and recorded).
     backend = [] if config.backend == "auto" else ["--backend", config.backend]
     for run in solve_runs(config):
@@ -110,11 +125,14 @@ def stages(config: ExperimentConfig, run_dir: Path) -> list[Stage]:
         solutions = run_dir / "solutions" / f"{run.name}.jsonl"
         command = ["solve", str(specs), "--filter", run.filter, *backend, "--profile", config.profile,
                    "--workers", str(config.solve_workers), "--timeout", str(config.timeout), "--out", str(solutions)]
+        # [solve] workers is left out: how many programs run at once does not change the programs.
+        solved = {**inferred[run.specs_name], "[solve] backend": config.backend, "[solve] profile": config.profile,
+                  "[solve] timeout": config.timeout, "filter": run.filter}
         out.append(Stage(f"solve {run.name}", solutions, plans_command(*command),
-                         lambda s=solutions: _solutions_complete(s)))
+                         lambda s=solutions: _solutions_complete(s), solved))
         results = run_dir / "results" / f"{run.name}.json"
         command = ["evaluate", str(dataset), str(solutions), "--split", config.infer_split, "--out", str(results)]
-        out.append(Stage(f"evaluate {run.name}", results, plans_command(*command), results.exists))
+        out.append(Stage(f"evaluate {run.name}", results, plans_command(*command), results.exists, solved))
     return out
 
 
@@ -130,20 +148,57 @@ def _train_complete(model: Path, steps: int | None) -> Callable[[], bool]:
     return complete
 
 
-def prepare_run_dir(config: ExperimentConfig, run_dir: Path) -> None:
-    """Create RUN_DIR with a copy of the config; refuse a RUN_DIR made from another config."""
+def _table(config: ExperimentConfig, table: str) -> dict[str, object]:
+    """Every key of one config table as written (absent keys take the command's defaults)."""
+    return {f"[{table}] {key}": value for key, value in config.raw.get(table, {}).items()}
+
+
+SETTINGS_FILE = "stages.json"
+_UNSET = "(not set)"
+
+
+def check_run_dir(config: ExperimentConfig, run_dir: Path, stage_list: list[Stage]) -> None:
+    """Refuse RUN_DIR when a completed stage was made with other values of the keys it depends on.
+
+    Keys of stages that have not completed may change (a config fixed after a stage failed keeps the
+    stages already done); an interrupted stage's own command checks the state it resumes from.
+    """
+    copy, recorded = run_dir / "config.toml", run_dir / SETTINGS_FILE
+    if not recorded.exists():
+        # A RUN_DIR from before per-stage records (or one never run): only the identical config is known safe.
+        if copy.exists() and copy.read_text() != config.path.read_text():
+            raise ConfigError(
+                f"{run_dir} was made with another config ({copy} differs from {config.path}) and has no "
+                f"{SETTINGS_FILE} to tell which stages it concerns; use a new --out directory, or delete the old one"
+            )
+        return
+    try:
+        stored = json.loads(recorded.read_text())["stages"]
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise ConfigError(f"{recorded}: unreadable ({error}); use a new --out directory") from None
+    for stage in stage_list:
+        before = stored.get(stage.name)
+        if before is None or not stage.complete():
+            continue
+        for key in sorted(set(before) | set(stage.settings)):
+            old, new = before.get(key, _UNSET), stage.settings.get(key, _UNSET)
+            if old != new:
+                raise ConfigError(
+                    f"{config.path}: {key} = {new!r}, but stage '{stage.name}' in {run_dir} is complete and was "
+                    f"made with {key} = {old!r}; restore it, or use a new --out directory"
+                )
+
+
+def prepare_run_dir(config: ExperimentConfig, run_dir: Path, stage_list: list[Stage]) -> None:
+    """Create RUN_DIR with a copy of the config and each stage's settings, after check_run_dir."""
+    check_run_dir(config, run_dir, stage_list)
     run_dir.mkdir(parents=True, exist_ok=True)
-    copy = run_dir / "config.toml"
-    text = config.path.read_text()
-    if copy.exists() and copy.read_text() != text:
-        raise ConfigError(
-            f"{run_dir} was made with another config ({copy} differs from {config.path}); "
-            "use a new --out directory, or delete the old one"
-        )
-    if not copy.exists():
-        tmp = copy.with_suffix(".tmp")
-        tmp.write_text(text)
-        tmp.replace(copy)
+    recorded = run_dir / SETTINGS_FILE
+    stored = json.loads(recorded.read_text())["stages"] if recorded.exists() else {}
+    # Stages no longer in the config (a seed or k removed) keep their record, in case they come back.
+    stored.update({stage.name: dict(stage.settings) for stage in stage_list})
+    write_json_atomic(recorded, {"stages": stored})
+    write_text_atomic(run_dir / "config.toml", config.path.read_text())
 
 
 def run_stages(
