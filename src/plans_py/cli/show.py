@@ -31,6 +31,10 @@ def show(dataset_dir: Path, program_id: str, demo_index: int, unseen: bool, out:
             if index >= len(dataset.ids):
                 raise DatasetError(f"{dataset_dir}/id.txt has {len(dataset.ids)} ids; line {index} does not exist")
             program_id = dataset.ids[index]
+        if program_id not in dataset.ids:
+            raise DatasetError(
+                f"{dataset_dir}/id.txt: no id {program_id!r} (give an id listed there, or its line number)"
+            )
         record = dataset.record(program_id)
         vocab, env = dataset.vocab, environment(dataset.env)
         demos = record.unseen if unseen else record.seen

@@ -110,6 +110,7 @@ class Dataset:
         except OSError as error:
             raise DatasetError(f"{self.path}: not a readable HDF5 file ({error})") from None
         self.ids = [line.strip() for line in id_path.read_text().splitlines() if line.strip()]
+        _check_unique_ids(id_path, self.ids)
         if "data_info" not in self.file:
             raise DatasetError(f"{self.path}: group 'data_info' is missing")
         self.info = {key: read_scalar(value) for key, value in self.file["data_info"].items()}
@@ -184,6 +185,7 @@ class Dataset:
             raise DatasetError(
                 f"{where}: field '{prefix}s_h_len' has shape {list(lengths.shape)}, expected [{expected}]"
             )
+        _check_demo_lengths(where, f"{prefix}s_h_len", lengths)
         longest = int(lengths.max())
         if actions.ndim != 2 or actions.shape[0] != expected or actions.shape[1] < longest - 1:
             raise DatasetError(
@@ -204,7 +206,7 @@ class Dataset:
         return DemoSet(states, lengths, actions, perceptions)
 
     def program_tokens(self, program_id: str) -> list[int]:
-        tokens = self.field(program_id, "program").astype(np.int64)
+        tokens = _integer_array(f"{self.path}: group {program_id!r}", "program", self.field(program_id, "program"))
         if tokens.ndim != 1 or (tokens < 0).any() or (tokens >= self.vocab.num_tokens).any():
             raise DatasetError(
                 f"{self.path}: group {program_id!r}: field 'program' must be a 1-d array of token ids "
@@ -230,3 +232,28 @@ class Dataset:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _check_unique_ids(id_path: Path, ids: list[str]) -> None:
+    """A repeated id would make one program count twice in its split (and in every accuracy)."""
+    seen: dict[str, int] = {}
+    for line, program_id in enumerate(ids, 1):
+        if program_id in seen:
+            raise DatasetError(f"{id_path}: id {program_id!r} is listed twice (lines {seen[program_id]} and {line})")
+        seen[program_id] = line
+
+
+def _check_demo_lengths(where: str, name: str, lengths: np.ndarray) -> None:
+    """Every demonstration has at least its initial state; 0 would index its actions from the end."""
+    short = np.flatnonzero(lengths < 1)
+    if len(short):
+        first = int(short[0])
+        raise DatasetError(f"{where}: field {name!r} is {int(lengths[first])} for demo {first}; expected >= 1")
+
+
+def _integer_array(where: str, name: str, value: object) -> np.ndarray:
+    """A field that must hold integers (token or action ids), as int64; a string or float field is refused."""
+    array = np.asarray(value)
+    if array.dtype.kind not in "iub":
+        raise DatasetError(f"{where}: field {name!r} holds {array.dtype} values ({value!r:.40}); expected integer ids")
+    return array.astype(np.int64)

@@ -162,6 +162,7 @@ class Specs:
             if name not in group:
                 raise SpecsError(f"{self.path}: group {program_id!r}: field {name!r} is missing")
         data = {name: group[name][()] for name in FIELDS}
+        _check_group_shapes(f"{self.path}: group {program_id!r}", data, self.num_perceptions)
         demos = []
         a = s = 0
         for index, n in zip(data["demo_index"].tolist(), data["num_actions"].tolist(), strict=True):
@@ -189,6 +190,25 @@ class Specs:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _check_group_shapes(where: str, data: dict[str, np.ndarray], num_perceptions: int) -> None:
+    """The ragged arrays of one program agree with its num_actions (else DemoSpec would fail naming no file)."""
+    demos, total = len(data["num_actions"]), int(np.sum(data["num_actions"]))
+    expected = {
+        "demo_index": (demos,),
+        "num_actions": (demos,),
+        "actions": (total,),
+        "action_conf": (total,),
+        "perceptions": (total + demos, num_perceptions),
+        "perception_conf": (total + demos, num_perceptions),
+    }
+    for name, shape in expected.items():
+        if data[name].shape != shape:
+            raise SpecsError(
+                f"{where}: field {name!r} has shape {list(data[name].shape)}, expected {list(shape)} "
+                f"({demos} demos with {total} actions in all)"
+            )
 
 
 def exact_demo_spec(demo_index: int, actions: Sequence[int], perceptions: np.ndarray) -> DemoSpec:
