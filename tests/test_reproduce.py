@@ -76,11 +76,15 @@ def test_interrupted_run_resumes_to_the_same_results(config, tmp_path):
     assert json.loads((resumed / "results.json").read_text()) == results
 
 
-def test_other_config_in_the_same_run_dir_is_refused(config, tmp_path):
+def test_a_change_to_a_finished_stage_is_refused_others_are_taken(config, tmp_path):
     out = tmp_path / "run"
     reproduce(config, out, "--stop-after", "generate")
     other = tmp_path / "other.toml"
-    other.write_text(TINY.replace("seeds = [0]", "seeds = [1]"))
+    other.write_text(TINY.replace("num_train = 30", "num_train = 31"))
     result = subprocess.run([sys.executable, "-m", "plans_py", "reproduce", "--config", str(other), "--out", str(out)],
                             capture_output=True, text=True)
-    assert result.returncode == 1 and "made with another config" in result.stderr
+    assert result.returncode == 1 and "stage 'generate'" in result.stderr and "[dataset] num_train" in result.stderr
+    # Another seed only adds stages: the dataset made above is kept.
+    other.write_text(TINY.replace("seeds = [0]", "seeds = [1]"))
+    planned = reproduce(other, out, "--dry-run")
+    assert "done  generate" in planned and "todo  train seed 1" in planned
