@@ -244,7 +244,23 @@ def test_zero_kept_demos_is_no_demos_never_solved():
         config = SearchConfig("karel", KAREL, PAPER, FilterConfig(mode), 10)
         result = solve_program(spec, Z3Backend(), config)
         assert result["status"] == "no_demos" and result["program"] is None
+        assert result["kept_demos"] == [] and result["filter_kept"] == []
         assert set(result) == set(RESULT_KEYS)
+
+
+def test_every_outcome_records_what_the_filter_kept():
+    # Same perceptions, different actions: no program fits both demos, any one demo alone is easy.
+    same = [[1, 0, 0, 0, 1]] * 3
+    spec = ProgramSpec("p", (demo_spec(0, (0, 0), same), demo_spec(1, (1, 1), same, perception_conf=0.95)))
+    for mode in ("none", "static"):
+        result = solve_program(spec, Z3Backend(), SearchConfig("karel", KAREL, SHORT, FilterConfig(mode), 10))
+        # Both demos reached the solver, which failed: not "0 kept" as an empty list would say.
+        assert result["status"] == "unsat" and result["kept_demos"] == [0, 1]
+        assert result["filter_kept"] == [[0, 1]]
+    result = solve_program(spec, Z3Backend(), SearchConfig("karel", KAREL, SHORT, FilterConfig("dynamic"), 10))
+    # Dynamic walks 2 demos (unsat), then the most confident one alone (solved).
+    assert result["status"] == "solved" and result["kept_demos"] == [0]
+    assert result["filter_kept"] == [[0, 1], [0]]
 
 
 # -- the whole search on ground-truth and noisy specs ----------------------------------------------------

@@ -1,10 +1,11 @@
 """Reading `solutions.jsonl`, the output of `plans solve`: one JSON object per program.
 
 Keys (docs/evaluation.md): "id", "status" (one of STATUSES), "program" (demo2program string or null),
-"sketch", "ladder_step", "filter_step", "filter_value", "kept_demos", "num_demos", "longest_call_s",
-"total_solver_s", "backend", "profile", "filter", "message". Only "id" and "status" are required (and
-"program" when the status is "solved"); the timings default to 0 when absent or null. A line holding an
-object with a "provenance" key and no "id" is the file's provenance header, kept for reports.
+"sketch", "ladder_step", "filter_step", "filter_value", "kept_demos", "filter_kept", "num_demos",
+"longest_call_s", "total_solver_s", "backend", "profile", "filter", "message". Only "id" and "status"
+are required (and "program" when the status is "solved"); the timings default to 0 when absent or
+null. A line holding an object with a "provenance" key and no "id" is the file's provenance header,
+kept for reports.
 
 A file that cannot be read as intended fails with `SolutionsError` naming the file and line: malformed
 JSON, a value of the wrong type, an unknown status, a duplicated id. A program string that does not

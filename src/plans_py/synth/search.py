@@ -4,6 +4,11 @@ The first satisfiable (filter step, ladder step) wins, so keeping more demonstra
 over a cheaper sketch, as in the paper. A ladder step that times out is skipped (its answer is
 unknown) and the search goes on; if nothing is found the program's status is "timeout" when any step
 timed out, "unsat" otherwise. A backend error ends the search for that program with "error".
+
+Whatever the outcome, the line records what the filter kept: `filter_kept` lists the demonstrations of
+every filter step that reached the solver, and `kept_demos` is the winning step's set when solved,
+otherwise the first (largest) set the solver was given, so a failed program is not mistaken for one
+whose demonstrations were all filtered away (that is `no_demos`, with `kept_demos` empty).
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ from plans_py.synth.specs import ProgramSpec
 
 RESULT_KEYS = (
     "id", "status", "program", "sketch", "ladder_step", "filter_step", "filter_value", "kept_demos",
-    "num_demos", "longest_call_s", "total_solver_s", "backend", "profile", "filter", "message",
+    "filter_kept", "num_demos", "longest_call_s", "total_solver_s", "backend", "profile", "filter", "message",
 )
 STATUSES = ("solved", "unsat", "timeout", "error", "no_demos", "input_problem")
 
@@ -37,8 +42,8 @@ class SearchConfig:
 def solve_program(spec: ProgramSpec, backend: Backend, config: SearchConfig) -> dict:
     """One line of solutions.jsonl for one program."""
     result = {key: None for key in RESULT_KEYS}
-    result.update(id=spec.id, kept_demos=[], num_demos=len(spec.demos), longest_call_s=0.0, total_solver_s=0.0,
-                  backend=backend.name, profile=config.profile.name, filter=config.filter.mode)
+    result.update(id=spec.id, kept_demos=[], filter_kept=[], num_demos=len(spec.demos), longest_call_s=0.0,
+                  total_solver_s=0.0, backend=backend.name, profile=config.profile.name, filter=config.filter.mode)
     # The original failed a program whenever a seen demo lacked an end token (plans-original.md 6.C.18);
     # plans2020 keeps that, paper only when no demonstration is left at all.
     if spec.dropped and (not spec.demos or config.profile.name == "plans2020"):
@@ -46,11 +51,12 @@ def solve_program(spec: ProgramSpec, backend: Backend, config: SearchConfig) -> 
                 "message": f"{spec.dropped} seen demonstration(s) have no usable specification"}
     ladder = config.profile.ladder(config.env)
     timeouts: list[str] = []
-    last_kept: tuple[int, ...] = ()
+    tried: list[list[int]] = []  # demo indices of every filter step given to the solver, in order
     for step in filter_steps(spec.demos, config.filter):
-        last_kept = step.kept
         if not step.kept:
             continue
+        tried.append([spec.demos[i].demo_index for i in step.kept])
+        result["filter_kept"] = list(tried)
         demos = make_demos([(spec.demos[i].actions, spec.demos[i].perception_lists()) for i in step.kept])
         for ladder_step, sketch in enumerate(ladder):
             query = Query(sketch, demos, config.vocab.num_actions, config.vocab.num_perceptions,
@@ -64,16 +70,17 @@ def solve_program(spec: ProgramSpec, backend: Backend, config: SearchConfig) -> 
                 timeouts.append(f"{sketch.name} (filter step {step.step})")
                 continue
             placed = dict(sketch=sketch.name, ladder_step=ladder_step, filter_step=step.step,
-                          filter_value=step.value, kept_demos=[spec.demos[i].demo_index for i in step.kept])
+                          filter_value=step.value, kept_demos=tried[-1])
             if outcome.status == "error":
                 return {**result, **placed, "status": "error", "message": outcome.message}
             return {**result, **placed, **_accept(outcome.filled, demos, config, timeouts)}
-    if not last_kept and all(not s.kept for s in filter_steps(spec.demos, config.filter)):
+    if not tried:
         return {**result, "status": "no_demos",
                 "message": f"filter {config.filter.mode!r} kept none of the {len(spec.demos)} demonstrations"}
     status = "timeout" if timeouts else "unsat"
     message = f"timed out: {', '.join(timeouts)}" if timeouts else "no sketch of the ladder is satisfiable"
-    return {**result, "status": status, "message": message}
+    # Every later step keeps a subset of the first, so the first set is all the solver was shown.
+    return {**result, "status": status, "message": message, "kept_demos": tried[0]}
 
 
 def _accept(filled, demos, config: SearchConfig, timeouts: list[str]) -> dict:
