@@ -16,12 +16,20 @@ import torch
 from plans_py.data.dataset import DatasetError
 from plans_py.data.defaults import KarelDatasetConfig
 from plans_py.data.karel_dataset import generate_dataset
-from plans_py.neural.checkpoint import CheckpointError, check_compatible, load_checkpoint
+from plans_py.neural.checkpoint import CheckpointError, check_compatible, kept_steps, load_checkpoint
 from plans_py.neural.data import Shapes, load_split
 from plans_py.neural.infer import demo_specs, infer_specs
 from plans_py.neural.metrics import exact_demos
 from plans_py.neural.model import Prediction, build_model
-from plans_py.neural.train import TrainConfig, TrainConfigError, lr_at, read_config, to_device, train
+from plans_py.neural.train import (
+    TrainConfig,
+    TrainConfigError,
+    keep_steps,
+    lr_at,
+    read_config,
+    to_device,
+    train,
+)
 from plans_py.synth.specs import Specs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -74,6 +82,41 @@ def test_resume_continues_with_same_weights(dataset, tmp_path, options):
     for name, tensor in a["model"].items():
         assert torch.equal(tensor, b["model"][name]), name
     assert [r["step"] for r in metric_rows(parts)] == [r["step"] for r in metric_rows(whole)]
+
+
+def test_kept_checkpoints_are_the_same_after_a_resume(dataset, tmp_path):
+    config = tiny("aligned", 8, checkpoint_every=4, keep_checkpoints=[0.25, 0.5, 1.0])
+    assert keep_steps(config) == (2, 4, 8)
+    whole = tmp_path / "whole"
+    train(dataset, whole, config)
+    assert kept_steps(whole) == [2, 4, 8]
+    parts = tmp_path / "parts"
+
+    def interrupt(step, total, row):
+        if step == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(dataset, parts, config, progress=interrupt)
+    # Step 2 is no multiple of checkpoint_every, but a kept step is always checkpointed.
+    assert kept_steps(parts) == [2] and load_checkpoint(parts)["step"] == 2
+    train(dataset, parts, config)
+    assert kept_steps(parts) == [2, 4, 8]
+    for step in (2, 4, 8):
+        a, b = load_checkpoint(whole, step=step), load_checkpoint(parts, step=step)
+        assert a["step"] == b["step"] == step
+        for name, tensor in a["model"].items():
+            assert torch.equal(tensor, b["model"][name]), (step, name)
+    early, final = load_checkpoint(whole, step=2)["model"], load_checkpoint(whole)["model"]
+    assert any(not torch.equal(early[n], final[n]) for n in final)  # a copy of its step, not of the end
+    with pytest.raises(CheckpointError, match="kept steps: 2, 4, 8"):
+        load_checkpoint(whole, step=3)
+
+
+@pytest.mark.parametrize("fractions", [[0.0], [1.5], ["half"], [True]])
+def test_keep_checkpoints_must_be_fractions(fractions):
+    with pytest.raises(TrainConfigError, match="keep_checkpoints"):
+        tiny("aligned", 8, keep_checkpoints=fractions)
 
 
 def test_resume_refuses_another_architecture(dataset, tmp_path):

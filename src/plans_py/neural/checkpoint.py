@@ -1,4 +1,6 @@
-"""The run directory: `checkpoint.pt` (model, optimiser, step, sizes), `config.json`, `metrics.csv`.
+"""The run directory: `checkpoint.pt` (model, optimiser, step, sizes), `config.json`, `metrics.csv`, and
+`checkpoints/step_N.pt`: copies of the checkpoint kept at chosen steps (`keep_checkpoints`), so the
+same network can be measured at several points of its training.
 
 A checkpoint is written atomically (temp file + rename), so an interruption leaves either the old
 checkpoint or the new one, never half of one.
@@ -16,6 +18,7 @@ from plans_py.neural.data import Shapes
 CHECKPOINT = "checkpoint.pt"
 CONFIG = "config.json"
 METRICS = "metrics.csv"
+KEPT = "checkpoints"
 FORMAT = "plans-checkpoint/1"
 
 
@@ -23,15 +26,32 @@ class CheckpointError(ValueError):
     """A run directory without a usable checkpoint, or one that does not fit the data or architecture."""
 
 
-def save_checkpoint(run_dir: Path, state: dict) -> Path:
-    path = Path(run_dir) / CHECKPOINT
+def kept_path(run_dir: Path, step: int) -> Path:
+    return Path(run_dir) / KEPT / f"step_{step}.pt"
+
+
+def kept_steps(run_dir: Path) -> list[int]:
+    """The steps of RUN_DIR's kept checkpoint copies, ascending."""
+    folder = Path(run_dir) / KEPT
+    names = folder.glob("step_*.pt") if folder.is_dir() else []
+    return sorted(int(p.stem.removeprefix("step_")) for p in names if p.stem.removeprefix("step_").isdigit())
+
+
+def save_checkpoint(run_dir: Path, state: dict, path: Path | None = None) -> Path:
+    path = Path(run_dir) / CHECKPOINT if path is None else Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
         torch.save({"format": FORMAT, **state}, tmp)
     return path
 
 
-def load_checkpoint(run_dir: Path, map_location: str | torch.device = "cpu") -> dict:
-    path = Path(run_dir) / CHECKPOINT
+def load_checkpoint(run_dir: Path, map_location: str | torch.device = "cpu", step: int | None = None) -> dict:
+    """RUN_DIR's checkpoint, or with `step` its kept copy of that step."""
+    path = Path(run_dir) / CHECKPOINT if step is None else kept_path(run_dir, step)
+    if not path.exists() and step is not None:
+        kept = kept_steps(run_dir)
+        raise CheckpointError(f"{path}: no checkpoint kept at step {step}; kept steps: "
+                              f"{', '.join(map(str, kept)) or 'none (see [train] keep_checkpoints)'}")
     if not path.exists():
         raise CheckpointError(f"{path}: no checkpoint; train one with `plans train DATASET_DIR --out {run_dir}`")
     try:

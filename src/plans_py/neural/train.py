@@ -23,7 +23,15 @@ import torch
 
 from plans_py.files import write_json_atomic, write_text_atomic
 from plans_py.neural.augment import AUGMENTATIONS, NUM_SYMMETRIES, augment_batch, check_augmentation
-from plans_py.neural.checkpoint import CONFIG, METRICS, CheckpointError, check_compatible, restore, save_checkpoint
+from plans_py.neural.checkpoint import (
+    CONFIG,
+    METRICS,
+    CheckpointError,
+    check_compatible,
+    kept_path,
+    restore,
+    save_checkpoint,
+)
 from plans_py.neural.checkpoint import load_checkpoint as read_checkpoint
 from plans_py.neural.data import SplitArrays, load_split
 from plans_py.neural.metrics import exact_demos, token_accuracies
@@ -56,6 +64,10 @@ class TrainConfig:
     augment: str = "none"  # "dihedral": each Karel demo in one of the grid's 8 symmetries (neural/augment.py)
     clip_norm: float = 20.0  # global gradient-norm clipping
     checkpoint_every: int = 200
+    # Fractions of `steps` at which a copy of the checkpoint is kept as checkpoints/step_N.pt (N =
+    # round(fraction * steps), at least 1): the same network at several points of its training, i.e.
+    # specs of several qualities for measuring the filters (docs/reproduce.md). Empty: none kept.
+    keep_checkpoints: tuple[float, ...] = ()
     log_every: int = 50  # metrics CSV row (training losses averaged since the last row)
     eval_every: int = 200  # greedy validation
     eval_programs: int = 200  # validation programs decoded per evaluation
@@ -63,6 +75,11 @@ class TrainConfig:
     device: str = "cpu"
 
     def __post_init__(self) -> None:
+        # TOML and JSON give lists; a tuple keeps the dataclass hashable and resume comparisons exact.
+        object.__setattr__(self, "keep_checkpoints", tuple(self.keep_checkpoints))
+        if any(isinstance(f, bool) or not isinstance(f, int | float) or not 0 < f <= 1 for f in self.keep_checkpoints):
+            raise TrainConfigError(f"keep_checkpoints must be fractions of steps in (0, 1], got "
+                                   f"{list(self.keep_checkpoints)}")
         if self.arch not in ARCHITECTURES:
             raise TrainConfigError(f"arch is {self.arch!r}; expected one of {', '.join(ARCHITECTURES)}")
         for name in ("steps", "batch_size", "k", "checkpoint_every", "log_every", "eval_every", "eval_programs"):
@@ -130,6 +147,11 @@ def batch_rows(rng: np.random.Generator, num_programs: int, batch_size: int) -> 
     return rng.choice(num_programs, size=batch_size, replace=num_programs < batch_size)
 
 
+def keep_steps(config: TrainConfig) -> tuple[int, ...]:
+    """The steps whose checkpoints are kept: round(fraction * steps), at least step 1, ascending."""
+    return tuple(sorted({max(1, round(f * config.steps)) for f in config.keep_checkpoints}))
+
+
 def lr_at(config: TrainConfig, step: int) -> float:
     """The learning rate of 0-based step `step`: lr until lr_decay_start * steps, then down to 0 linearly."""
     start = config.lr_decay_start * config.steps
@@ -183,9 +205,12 @@ def train(
     if (run_dir / "checkpoint.pt").exists():
         state = read_checkpoint(run_dir)
         saved = TrainConfig(**state["config"])
-        # steps (to train further) and device may change on resume; anything else would silently mix runs.
+        # steps (to train further), device and the kept copies may change on resume; anything else
+        # would silently mix runs.
         for field in dataclasses.fields(TrainConfig):
-            if field.name not in ("steps", "device") and getattr(saved, field.name) != getattr(config, field.name):
+            if field.name in ("steps", "device", "keep_checkpoints"):
+                continue
+            if getattr(saved, field.name) != getattr(config, field.name):
                 raise CheckpointError(
                     f"{run_dir / 'checkpoint.pt'}: the run was started with {field.name}="
                     f"{getattr(saved, field.name)!r}, not {getattr(config, field.name)!r}; use another --out"
@@ -222,12 +247,19 @@ def train(
     elapsed_before = float(state.get("elapsed_s", 0.0)) if state else 0.0
     started = time.perf_counter()
 
+    keep = set(keep_steps(config))
+
     def checkpoint() -> None:
-        save_checkpoint(run_dir, {
+        state = {
             "arch": config.arch, "shapes": shapes.to_dict(), "config": dataclasses.asdict(config), "step": step,
             "model": model.state_dict(), "optimizer": optimizer.state_dict(), "dataset": str(dataset_dir),
             "elapsed_s": elapsed_before + time.perf_counter() - started,
-        })
+        }
+        # The copy first: a crash between the two writes resumes from an earlier step and redoes this one
+        # with the same batches, rewriting the same copy.
+        if step in keep:
+            save_checkpoint(run_dir, state, kept_path(run_dir, step))
+        save_checkpoint(run_dir, state)
 
     model.train()
     sums = {"loss": 0.0, "action_loss": 0.0, "perception_loss": 0.0, "action_acc": 0.0, "perception_acc": 0.0}
@@ -269,7 +301,7 @@ def train(
                 last_row = row
                 sums = dict.fromkeys(sums, 0.0)
                 count, window_start = 0, time.perf_counter()
-            if step % config.checkpoint_every == 0 or last:
+            if step % config.checkpoint_every == 0 or last or step in keep:
                 checkpoint()
             if progress is not None:
                 progress(step, config.steps, last_row)
