@@ -19,7 +19,7 @@ from plans_py.data.karel_dataset import generate_dataset
 from plans_py.neural.checkpoint import CheckpointError, check_compatible, kept_steps, load_checkpoint
 from plans_py.neural.data import Shapes, load_split
 from plans_py.neural.infer import demo_specs, infer_specs
-from plans_py.neural.metrics import exact_demos
+from plans_py.neural.metrics import calibration_counts, exact_demos
 from plans_py.neural.model import Prediction, build_model
 from plans_py.neural.train import (
     TrainConfig,
@@ -111,6 +111,8 @@ def test_kept_checkpoints_are_the_same_after_a_resume(dataset, tmp_path):
     assert any(not torch.equal(early[n], final[n]) for n in final)  # a copy of its step, not of the end
     with pytest.raises(CheckpointError, match="kept steps: 2, 4, 8"):
         load_checkpoint(whole, step=3)
+    summary = infer_specs(dataset, whole, tmp_path / "early.h5", k=2, step=2)
+    assert summary["checkpoint_step"] == 2
 
 
 @pytest.mark.parametrize("fractions", [[0.0], [1.5], ["half"], [True]])
@@ -165,6 +167,25 @@ def ground_truth_prediction(split, rows) -> tuple[Prediction, tuple]:
     ), (lengths, actions, percepts)
 
 
+def test_calibration_counts_the_specs_tokens_by_confidence(dataset):
+    split = load_split(dataset, "val", k=K)
+    prediction, (lengths, actions, percepts) = ground_truth_prediction(split, np.arange(2))
+    n = (lengths - 1).tolist()
+    total_actions, total_states = sum(n), sum(length for length in lengths.tolist())
+    exact = calibration_counts(prediction, lengths, actions, percepts)
+    assert sum(exact["action"]["tokens"]) == exact["action"]["tokens"][-1] == total_actions
+    assert exact["action"]["correct"] == exact["action"]["tokens"]
+    assert sum(exact["perception"]["tokens"]) == total_states * percepts.shape[-1]
+    # One wrong action at confidence 0.55, and demo 1 ends one step late (a token past the true end).
+    prediction.actions[0, 0] = (prediction.actions[0, 0] + 1) % 5
+    prediction.action_conf[0, 0] = 0.55
+    prediction.num_actions[1] += 1
+    counts = calibration_counts(prediction, lengths, actions, percepts)["action"]
+    assert counts["tokens"][1] == 1 and counts["correct"][1] == 0  # bin [0.5, 0.6)
+    assert sum(counts["tokens"]) == total_actions + 1
+    assert sum(counts["tokens"]) - sum(counts["correct"]) == 2
+
+
 def test_exactness_of_predictions(dataset):
     split = load_split(dataset, "val", k=K)
     prediction, (lengths, actions, percepts) = ground_truth_prediction(split, np.arange(2))
@@ -203,6 +224,10 @@ def test_infer_writes_specs(dataset, tmp_path, arch):
             assert ((demo.perception_conf >= 0.5) & (demo.perception_conf <= 1)).all()  # 2-way softmax
     if arch == "aligned":  # the end follows from the frame count: never dropped
         assert summary["dropped_demos"] == 0
+    # The calibration counts exactly the tokens that reached the specs.
+    calibration = summary["calibration"]
+    assert sum(calibration["action"]["tokens"]) == sum(len(d.actions) for p in programs for d in p.demos)
+    assert sum(calibration["perception"]["tokens"]) == sum(d.perceptions.size for p in programs for d in p.demos)
 
 
 def test_bad_inputs_raise_clear_errors(dataset, tmp_path):

@@ -294,6 +294,7 @@ def test_filtering_recovers_programs_that_none_loses(dataset, tmp_path):
     noisy_path = tmp_path / "noisy.h5"
     summary = oracle_specs(dataset, noisy_path, k=8, noise=0.01, seed=3)
     assert summary["corrupted_demos"] > 0
+    assert summary["exact_demo_fraction"] == 1 - summary["corrupted_demos"] / summary["demos"] < 1
     clean_path = tmp_path / "clean.h5"
     oracle_specs(dataset, clean_path, k=8)
     programs = truth(dataset)

@@ -19,8 +19,11 @@ import click
 @click.option("--noise", type=click.FloatRange(0, 1, max_open=True), default=0.0, show_default=True,
               help="--oracle only: corrupt each token with this probability, with a low confidence.")
 @click.option("--seed", type=int, default=0, show_default=True, help="--oracle only: seed of the noise.")
+@click.option("--step", type=click.IntRange(1), default=None,
+              help="Network only: the checkpoint kept at this step (RUN_DIR/checkpoints/step_N.pt, see "
+                   "[train] keep_checkpoints) instead of the last one.")
 def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, split: str, k: int | None,
-          batch_size: int, device: str, noise: float, seed: int) -> None:
+          batch_size: int, device: str, noise: float, seed: int, step: int | None) -> None:
     """Write OUT (specs.h5): per program and seen demonstration, the inferred actions and perceptions
     with a confidence per token.
 
@@ -33,6 +36,8 @@ def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, spli
         raise click.UsageError("give either RUN_DIR (a trained network) or --oracle, not both or neither")
     if not oracle and noise:
         raise click.UsageError("--noise is for --oracle specs only")
+    if oracle and step is not None:
+        raise click.UsageError("--step is for a network's kept checkpoints only, not --oracle")
     with _bar() as bar:
         if oracle:
             from plans_py.synth.oracle import oracle_specs
@@ -45,12 +50,12 @@ def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, spli
                 raise click.ClickException(f"network inference is unavailable here ({error}); use --oracle") from None
 
             summary = infer_specs(dataset_dir, run_dir, out, split=split, k=k, batch_size=batch_size,
-                                  device=device, progress=bar)
+                                  device=device, progress=bar, step=step)
     from plans_py.files import write_json_atomic
 
     # Kept beside the specs so that reports can quote it (e.g. inference time per program).
     write_json_atomic(f"{out}.summary.json", summary)
-    click.echo(", ".join(f"{key}: {value}" for key, value in summary.items()))
+    click.echo(", ".join(f"{key}: {value}" for key, value in summary.items() if key != "calibration"))
 
 
 class _bar:

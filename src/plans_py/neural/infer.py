@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from plans_py.neural.checkpoint import CHECKPOINT, check_compatible, load_checkpoint, restore
+from plans_py.neural.checkpoint import CHECKPOINT, check_compatible, kept_path, load_checkpoint, restore
 from plans_py.neural.data import Shapes, load_split
-from plans_py.neural.metrics import exact_demos
+from plans_py.neural.metrics import CALIBRATION_EDGES, calibration_counts, exact_demos
 from plans_py.neural.model import Prediction, build_model
 from plans_py.neural.train import autocast, resolve_device, to_device
 from plans_py.provenance import provenance
@@ -55,22 +55,27 @@ def demo_specs(prediction: Prediction, row: int, k: int) -> tuple[list[DemoSpec]
 
 def infer_specs(
     dataset_dir: Path, run_dir: Path, out: Path, split: str = "test", k: int | None = None, batch_size: int = 32,
-    device: str = "cpu", progress: Callable[[int, int], None] | None = None,
+    device: str = "cpu", progress: Callable[[int, int], None] | None = None, step: int | None = None,
 ) -> dict:
-    """Decode the first k seen demos of every program of `split` into `out` (specs.h5); return a summary.
+    """Decode the first k seen demos of every program of `split` into `out` (specs.h5); return a summary,
+    with the confidence calibration of the specs' tokens against the dataset's ground truth.
 
-    k defaults to the k the network was trained with (capped by what the dataset stores)."""
+    k defaults to the k the network was trained with (capped by what the dataset stores); `step` takes
+    the checkpoint kept at that step (checkpoints/step_N.pt) instead of the last one."""
     torch_device = resolve_device(device)
-    state = load_checkpoint(run_dir)
+    state = load_checkpoint(run_dir, step=step)
+    checkpoint_file = Path(run_dir) / CHECKPOINT if step is None else kept_path(run_dir, step)
     if k is None:
         k = int(state["config"]["k"])
     data = load_split(dataset_dir, split, k=k)
-    check_compatible(Path(run_dir) / CHECKPOINT, state, data.shapes)
-    model = model_from_checkpoint(Path(run_dir) / CHECKPOINT, state, torch_device)
+    check_compatible(checkpoint_file, state, data.shapes)
+    model = model_from_checkpoint(checkpoint_file, state, torch_device)
     arch = state["arch"]
     meta = provenance("plans infer", dataset=str(dataset_dir), run=str(run_dir), split=split, k=k,
                       checkpoint_step=int(state["step"]), arch=arch)
     exact_demo_count = exact_program_count = dropped_total = 0
+    calibration = {name: {"tokens": [0] * (len(CALIBRATION_EDGES) - 1), "correct": [0] * (len(CALIBRATION_EDGES) - 1)}
+                   for name in ("action", "perception")}
     started = time.perf_counter()
     with SpecsWriter(out, env=data.shapes.env, k=k, source=f"network:{arch}", num_actions=data.shapes.num_actions,
                      num_perceptions=data.shapes.num_perceptions, provenance=meta) as writer:
@@ -82,6 +87,9 @@ def infer_specs(
             exact = exact_demos(prediction, lengths, actions, percepts).view(len(rows), k).cpu()
             exact_demo_count += int(exact.sum())
             exact_program_count += int(exact.all(dim=1).sum())
+            for name, counts in calibration_counts(prediction, lengths, actions, percepts).items():
+                for key, values in counts.items():
+                    calibration[name][key] = [a + b for a, b in zip(calibration[name][key], values, strict=True)]
             for r, program in enumerate(rows):
                 demos, dropped = demo_specs(prediction, r, k)
                 dropped_total += dropped
@@ -95,4 +103,6 @@ def infer_specs(
         "exact_demo_fraction": exact_demo_count / (programs * k),
         "exact_program_fraction": exact_program_count / programs,
         "seconds_per_program": seconds / programs, "arch": arch, "k": k, "split": split, "out": str(out),
+        "checkpoint_step": int(state["step"]),
+        "calibration": {"edges": list(CALIBRATION_EDGES), **calibration},
     }

@@ -83,5 +83,8 @@ def oracle_specs(
                 writer.write(ProgramSpec(program_id, tuple(demos)))
                 if progress is not None:
                     progress(done)
+    # The same spec-quality figure as a network's specs report (neural/infer.py), so both can be plotted
+    # on one axis.
+    exact = 1 - corrupted_demos / total_demos if total_demos else None
     return {"out": str(out), "programs": len(ids), "k": k, "split": split, "source": source,
-            "demos": total_demos, "corrupted_demos": corrupted_demos}
+            "demos": total_demos, "corrupted_demos": corrupted_demos, "exact_demo_fraction": exact}
