@@ -24,11 +24,17 @@ lint: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/plans reproduce --config configs/karel-quick.toml --out runs/karel-quick
 
-# The paper-scale experiments: a GPU and hours to days (docs/reproduce.md).
+# The paper-scale experiments where torch sees a CUDA GPU (hours to days); without one the paper configs
+# cannot run (they are CUDA-only), so Karel on the paper's own split on the CPU instead (karel-full,
+# more than an hour). docs/reproduce.md. GPU is asked of torch only when this target runs; `GPU=0` or
+# `GPU=1` on the command line overrides it.
+GPU ?= $(shell $(PY) -c "import torch; print(int(torch.cuda.is_available()))" 2>/dev/null || echo 0)
+PAPER_CONFIGS := karel-paper vizdoom-paper vizdoom-ifelse-paper
+REPRODUCE_CONFIGS = $(if $(filter 1,$(GPU)),$(PAPER_CONFIGS),karel-full)
 reproduce: $(STAMP)
-	$(VENV)/bin/plans reproduce --config configs/karel-paper.toml --out runs/karel-paper
-	$(VENV)/bin/plans reproduce --config configs/vizdoom-paper.toml --out runs/vizdoom-paper
-	$(VENV)/bin/plans reproduce --config configs/vizdoom-ifelse-paper.toml --out runs/vizdoom-ifelse-paper
+	@echo "make reproduce: $(if $(filter 1,$(GPU)),CUDA GPU found,no CUDA GPU): running $(REPRODUCE_CONFIGS)"
+	set -e; for name in $(REPRODUCE_CONFIGS); do \
+	  $(VENV)/bin/plans reproduce --config configs/$$name.toml --out runs/$$name; done
 
 # README's results section from a finished run's report (never typed by hand). The karel-oracle run
 # (full test split, ~30 min) is taken from its published copy unless RUNS names a fresh one.
