@@ -1,8 +1,11 @@
-"""`plans reproduce` end to end on a tiny config, interrupted and resumed."""
+"""`plans reproduce` end to end on a tiny config, interrupted and resumed; the k-sweep, kept checkpoints
+and noisy-oracle sweep on another tiny config; `make reproduce`'s choice of configs."""
 
 import json
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -63,10 +66,14 @@ def test_interrupted_run_resumes_to_the_same_results(config, tmp_path):
         assert (whole / "plots" / plot).stat().st_size > 1000
     results = json.loads((whole / "results.json").read_text())
     oracle = next(c for c in results["cells"] if c["source"] == "oracle")
-    # Ground-truth specs: every program the synthesizer returns reproduces its unseen demos or not, but
-    # the ceiling is computed, and it is a percentage.
-    assert 0 <= oracle["mean_percent"]["execution"] <= 100
+    execution = oracle["mean_percent"]["execution"]
+    # The accuracy is the share of execution-correct programs among the 6, and ground-truth specs are the
+    # ceiling: some are solved, and no network cell does better.
     assert sum(oracle["counts"].values()) == 6
+    assert execution == pytest.approx(100 * oracle["counts"].get("correct", 0) / 6) and execution > 0
+    assert all(c["mean_percent"]["execution"] <= execution for c in results["cells"])
+    # Every unsat network program records the demos the solver was shown (all 10 with `none`).
+    assert all(n == 10 for n in results["kept_demos"]["none"].get("unsat", []))
 
     resumed = tmp_path / "resumed"
     stopped = reproduce(config, resumed, "--stop-after", "train")
@@ -84,3 +91,61 @@ def test_other_config_in_the_same_run_dir_is_refused(config, tmp_path):
     result = subprocess.run([sys.executable, "-m", "plans_py", "reproduce", "--config", str(other), "--out", str(out)],
                             capture_output=True, text=True)
     assert result.returncode == 1 and "made with another config" in result.stderr
+
+
+SWEEP = TINY.replace("eval_programs = 4", "eval_programs = 4\nkeep_checkpoints = [0.5, 1.0]").replace(
+    "k = [10]", "k = [2, 10]\nnoise = [0.01]\noracle = false")
+
+
+def test_k_sweep_kept_checkpoints_and_noise_give_their_plots(tmp_path):
+    config = tmp_path / "sweep.toml"
+    config.write_text(SWEEP)
+    run = tmp_path / "run"
+    reproduce(config, run)
+    # Step 3 of 6 kept and inferred; the last step's specs are the main run's (k = 10), not inferred twice.
+    assert (run / "models" / "seed_0" / "checkpoints" / "step_3.pt").exists()
+    assert sorted(p.name for p in (run / "specs").glob("*.h5")) == [
+        "oracle_noise0.01_k10.h5", "seed_0_k10.h5", "seed_0_k2.h5", "seed_0_step3_k10.h5"]
+    for plot in ("execution_vs_k.png", "execution_vs_quality.png", "calibration.png", "kept_demos.png"):
+        assert (run / "plots" / plot).stat().st_size > 1000
+    results = json.loads((run / "results.json").read_text())
+    assert sorted({(c["source"], c["k"]) for c in results["cells"]}) == [("network", 2), ("network", 10)]
+    # Kept demos are counted at one k (the training k, 10): `none` gives the solver all 10, whatever the outcome.
+    assert {n for counts in results["kept_demos"]["none"].values() for n in counts} == {10}
+    quality = results["spec_quality"]
+    assert sorted({(q["source"], q["level"], q["filter"]) for q in quality}) == [
+        ("checkpoint", 3.0, "dynamic"), ("checkpoint", 3.0, "none"), ("checkpoint", 6.0, "dynamic"),
+        ("checkpoint", 6.0, "none"), ("noise", 0.01, "dynamic"), ("noise", 0.01, "none")]
+    noisy = next(q for q in quality if q["source"] == "noise")
+    # Each of a demo's tens of tokens is corrupted with p = 0.01: some demos, not all.
+    assert 0 < noisy["quality"] < 100
+    calibration = results["calibration"]
+    assert sorted(calibration) == ["seed_0_k10", "seed_0_step3_k10"]
+    assert calibration["seed_0_step3_k10"]["checkpoint_step"] == 3
+    report = (run / "report.md").read_text()
+    assert "## Filtering against spec quality" in report and "noise p = 0.01" in report
+    # Karel's k-curve is ours alone: the paper's Figure 3 is ViZDoom's.
+    assert "ours only: the paper's k-curve" in report
+
+
+def make_reproduce(*assignments: str) -> str:
+    root = Path(__file__).resolve().parents[1]
+    venv = Path(sys.executable).parent.parent
+    result = subprocess.run(["make", "-n", "-C", str(root), "reproduce", f"VENV={venv}", *assignments],
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    return result.stdout
+
+
+@pytest.mark.skipif(shutil.which("make") is None, reason="needs make")
+def test_make_reproduce_runs_karel_full_without_a_gpu():
+    import torch
+
+    cpu = make_reproduce("GPU=0")
+    assert "no CUDA GPU: running karel-full" in cpu and "configs/$name.toml" in cpu
+    assert "for name in karel-full;" in cpu and "vizdoom-paper" not in cpu
+    gpu = make_reproduce("GPU=1")
+    assert "for name in karel-paper vizdoom-paper vizdoom-ifelse-paper;" in gpu and "karel-full" not in gpu
+    # Left to itself, make asks torch.
+    detected = make_reproduce()
+    assert ("karel-full" in detected) != torch.cuda.is_available()

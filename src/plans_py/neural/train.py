@@ -34,6 +34,7 @@ from plans_py.neural.checkpoint import (
 )
 from plans_py.neural.checkpoint import load_checkpoint as read_checkpoint
 from plans_py.neural.data import SplitArrays, load_split
+from plans_py.neural.keep import keep_steps as fraction_steps
 from plans_py.neural.metrics import exact_demos, token_accuracies
 from plans_py.neural.model import ARCHITECTURES, build_model
 from plans_py.provenance import provenance
@@ -149,7 +150,7 @@ def batch_rows(rng: np.random.Generator, num_programs: int, batch_size: int) -> 
 
 def keep_steps(config: TrainConfig) -> tuple[int, ...]:
     """The steps whose checkpoints are kept: round(fraction * steps), at least step 1, ascending."""
-    return tuple(sorted({max(1, round(f * config.steps)) for f in config.keep_checkpoints}))
+    return fraction_steps(config.keep_checkpoints, config.steps)
 
 
 def lr_at(config: TrainConfig, step: int) -> float:

@@ -33,6 +33,7 @@ class ExperimentConfig:
     infer_k: tuple[int, ...] = (10,)
     infer_batch_size: int = 32
     oracle: bool = True
+    noise: tuple[float, ...] = ()  # --oracle --noise p specs, solved with every filter (docs/specs.md)
     filters: tuple[str, ...] = FILTERS
     backend: str = "auto"
     profile: str = "paper"
@@ -41,12 +42,23 @@ class ExperimentConfig:
     device: str = "cpu"
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
 
+    @property
+    def quality_k(self) -> int:
+        """k of the spec-quality runs (kept checkpoints, noisy oracle): the k the network trains with."""
+        return int(self.train.get("k", 10))
+
+    @property
+    def keep_steps(self) -> tuple[int, ...]:
+        from plans_py.neural.keep import keep_steps
+
+        return keep_steps(self.train.get("keep_checkpoints", []), int(self.train.get("steps", 10000)))
+
 
 _TABLES = {
     "experiment": {"name", "env", "seeds", "device"},
     "dataset": None,  # passed to `plans generate`; checked there
     "train": None,  # read by `plans train --config`; checked there
-    "infer": {"split", "k", "batch_size", "oracle"},
+    "infer": {"split", "k", "batch_size", "oracle", "noise"},
     "solve": {"filters", "backend", "profile", "timeout", "workers"},
 }
 
@@ -87,6 +99,10 @@ def load_config(path: str | Path) -> ExperimentConfig:
     ks = [ks] if isinstance(ks, int) else ks
     _expect(path, "infer", "k", ks, isinstance(ks, list) and ks and all(isinstance(k, int) and k > 0 for k in ks),
             "a positive integer or a list of them")
+    noise = infer.get("noise", [])
+    _expect(path, "infer", "noise", noise,
+            isinstance(noise, list) and all(isinstance(p, int | float) and not isinstance(p, bool) and 0 < p < 1
+                                            for p in noise), "a list of token corruption probabilities in (0, 1)")
     filters = solve.get("filters", list(FILTERS))
     _expect(path, "solve", "filters", filters, isinstance(filters, list) and filters and set(filters) <= set(FILTERS),
             f"a list drawn from {FILTERS}")
@@ -107,6 +123,7 @@ def load_config(path: str | Path) -> ExperimentConfig:
         infer_k=tuple(ks),
         infer_batch_size=int(infer.get("batch_size", 32)),
         oracle=bool(infer.get("oracle", True)),
+        noise=tuple(float(p) for p in noise),
         filters=tuple(filters),
         backend=backend,
         profile=profile,

@@ -7,6 +7,7 @@ interrupted and resumed run gives the same file as an uninterrupted one; wall-cl
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import statistics
 from collections import Counter
@@ -17,7 +18,7 @@ from typing import Any
 from plans_py.evaluate import published
 from plans_py.files import write_json_atomic, write_text_atomic
 from plans_py.reproduce.config import ExperimentConfig
-from plans_py.reproduce.stages import SolveRun, solve_runs
+from plans_py.reproduce.stages import SolveRun, quality_runs, solve_runs
 
 METRICS = ("execution", "program", "sequence", "semantic")
 PAPER_BENCHMARK = {"karel": "karel", "vizdoom": "vizdoom", "vizdoom-ifelse": "vizdoom-ifelse"}
@@ -73,16 +74,25 @@ def collect(config: ExperimentConfig, run_dir: Path) -> list[Cell]:
     return cells
 
 
-def kept_demos(config: ExperimentConfig, run_dir: Path) -> dict[str, list[int]]:
-    """Per filter: how many demonstrations the solver kept, one entry per program and seed, sorted
-    (solutions files list programs in the order they finished)."""
-    kept: dict[str, list[int]] = {}
+def kept_k(config: ExperimentConfig) -> int:
+    """The k of the kept-demonstrations plot: the network's training k when inferred at, else the largest."""
+    return config.quality_k if config.quality_k in config.infer_k else max(config.infer_k)
+
+
+def kept_demos(config: ExperimentConfig, run_dir: Path) -> dict[str, dict[str, list[int]]]:
+    """Per filter and outcome (`status`): how many demonstrations the solver was given, one entry per
+    program and seed, sorted (solutions files list programs in the order they finished). Outcomes stay
+    apart: a solved program's count is its winning filter step's, a failed one's what the solver was
+    shown before giving up (docs/synthesizer.md). Only the runs at `kept_k(config)`: counts at different
+    k are not comparable."""
+    kept: dict[str, dict[str, list[int]]] = {}
     for run in solve_runs(config):
-        if run.source != "network":
+        if run.source != "network" or run.k != kept_k(config):
             continue
-        rows = _solutions(run_dir / "solutions" / f"{run.name}.jsonl")
-        kept.setdefault(run.filter, []).extend(len(row["kept_demos"]) for row in rows)
-    return {mode: sorted(values) for mode, values in kept.items()}
+        by_status = kept.setdefault(run.filter, {})
+        for row in _solutions(run_dir / "solutions" / f"{run.name}.jsonl"):
+            by_status.setdefault(row["status"], []).append(len(row["kept_demos"]))
+    return {mode: {status: sorted(v) for status, v in sorted(by_status.items())} for mode, by_status in kept.items()}
 
 
 def longest_calls(config: ExperimentConfig, run_dir: Path) -> dict[str, list[float]]:
@@ -94,7 +104,55 @@ def longest_calls(config: ExperimentConfig, run_dir: Path) -> dict[str, list[flo
     return calls
 
 
-def results_document(config: ExperimentConfig, cells: list[Cell], kept: dict[str, list[int]]) -> dict[str, Any]:
+@dataclass(frozen=True)
+class QualityPoint:
+    """One (specs of some quality, filter) run of the spec-quality sweep."""
+
+    source: str  # "checkpoint" (the network at a kept training step) or "noise" (oracle + noise)
+    seed: int | None
+    level: float  # the training step, or the noise probability
+    filter: str
+    quality: float | None  # % of the specs' demonstrations exactly right
+    execution: float | None  # %
+    counts: dict[str, int]
+    specs: str
+    results: str
+
+
+def quality_points(config: ExperimentConfig, run_dir: Path) -> list[QualityPoint]:
+    points = []
+    for run in quality_runs(config):
+        specs = Path("specs") / f"{run.specs_name}.h5.summary.json"
+        results = Path("results") / f"{run.name}.json"
+        exact = _load(run_dir / specs).get("exact_demo_fraction")
+        summary = _load(run_dir / results)["summary"]
+        execution = summary["accuracy"].get("execution")
+        level = run.step if run.source == "checkpoint" else run.noise
+        points.append(QualityPoint(
+            run.source, run.seed, float(level), run.filter, None if exact is None else 100.0 * exact,
+            None if execution is None else 100.0 * execution, dict(summary["counts"]), str(specs), str(results),
+        ))
+    return points
+
+
+def calibration(config: ExperimentConfig, run_dir: Path) -> dict[str, dict[str, Any]]:
+    """The token calibration of the network's specs (from `plans infer`'s summaries), per specs file: those
+    of the kept checkpoints when there are, else the main runs'."""
+    names = sorted({p.specs_name for p in quality_runs(config) if p.source == "checkpoint"})
+    if not names:
+        names = sorted({r.specs_name for r in solve_runs(config) if r.source == "network"})
+    out = {}
+    for name in names:
+        summary = _load(run_dir / "specs" / f"{name}.h5.summary.json")
+        if "calibration" in summary:
+            out[name] = {"checkpoint_step": summary.get("checkpoint_step"), **summary["calibration"]}
+    return out
+
+
+def results_document(
+    config: ExperimentConfig, cells: list[Cell], kept: dict[str, dict[str, list[int]]],
+    quality: list[QualityPoint] = (), calibrated: dict[str, dict[str, Any]] | None = None,
+) -> dict[str, Any]:
     return {
         "experiment": config.name,
         "env": config.env,
@@ -111,6 +169,8 @@ def results_document(config: ExperimentConfig, cells: list[Cell], kept: dict[str
             for c in cells
         ],
         "kept_demos": kept,
+        "spec_quality": [dataclasses.asdict(p) for p in quality],
+        "calibration": calibrated or {},
     }
 
 
@@ -150,6 +210,27 @@ def _failure_table(cells: list[Cell]) -> list[str]:
     return lines
 
 
+def has_paper_k_curve(config: ExperimentConfig) -> bool:
+    return config.env == "vizdoom"
+
+
+def k_curves(config: ExperimentConfig, cells: list[Cell]) -> list[tuple[str, str, list[int], list[float]]]:
+    """(label, line style, k values, execution %) of each curve of the k plot."""
+    curves = []
+    # Figure 3 is the main ViZDoom benchmark only; a curve of another environment (or of the if-else
+    # benchmark) beside it would compare unlike with unlike, so those plots show ours alone.
+    if has_paper_k_curve(config):
+        for model, values in published.FIGURE_3.items():
+            curves.append((f"paper: {model}", "--o", list(published.FIGURE_3_K), list(values)))
+    ours = [(f"ours: {f}", "-s", "network", f) for f in config.filters] + [("ours: oracle specs", ":^", "oracle", None)]
+    for label, style, source, filter_mode in ours:
+        points = sorted((c.k, c.mean("execution")) for c in cells if c.source == source
+                        and (filter_mode is None or c.filter == filter_mode) and c.mean("execution") is not None)
+        if points:
+            curves.append((label, style, [p[0] for p in points], [p[1] for p in points]))
+    return curves
+
+
 def plot_execution_vs_k(config: ExperimentConfig, cells: list[Cell], path: Path) -> None:
     import matplotlib
 
@@ -157,15 +238,9 @@ def plot_execution_vs_k(config: ExperimentConfig, cells: list[Cell], path: Path)
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4))
-    for model, values in published.FIGURE_3.items():
-        ax.plot(published.FIGURE_3_K, values, "--o", alpha=0.6, label=f"paper: {model} (ViZDoom)")
-    for filter_mode in config.filters:
-        points = sorted((c.k, c.mean("execution")) for c in cells if c.source == "network" and c.filter == filter_mode)
-        if points:
-            ax.plot([p[0] for p in points], [p[1] for p in points], "-s", label=f"ours: {filter_mode} ({config.env})")
-    oracle = sorted((c.k, c.mean("execution")) for c in cells if c.source == "oracle")
-    if oracle:
-        ax.plot([p[0] for p in oracle], [p[1] for p in oracle], ":^", label=f"ours: oracle specs ({config.env})")
+    for label, style, ks, values in k_curves(config, cells):
+        ax.plot(ks, values, style, alpha=0.6 if label.startswith("paper") else 1.0, label=label)
+    ax.set_title(f"{config.env}: execution accuracy against k")
     ax.set_xlabel("observed demonstrations k")
     ax.set_ylabel("execution accuracy (%)")
     ax.set_ylim(0, 100)
@@ -202,18 +277,174 @@ def plot_histograms(data: dict[str, list[float]], xlabel: str, title: str, path:
     plt.close(fig)
 
 
+def plot_kept_demos(kept: dict[str, dict[str, list[int]]], k: int, path: Path) -> None:
+    """One panel per filter, the programs' kept-demo counts stacked by outcome (solved, unsat, ...)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    modes = list(kept) or ["-"]
+    fig, axes = plt.subplots(1, len(modes), figsize=(4 * len(modes), 3.5), squeeze=False, sharey=True)
+    for ax, mode in zip(axes[0], modes, strict=True):
+        groups = kept.get(mode, {})
+        counts = [v for values in groups.values() for v in values]
+        if counts:
+            bins = [b - 0.5 for b in range(max(counts) + 2)]
+            ax.hist(list(groups.values()), bins=bins, stacked=True,
+                    label=[f"{status} (n={len(v)})" for status, v in groups.items()])
+            ax.legend(fontsize=7)
+        else:
+            ax.text(0.5, 0.5, "no data in this run", ha="center", va="center", transform=ax.transAxes)
+        ax.set_title(f"filter: {mode}, k = {k}")
+        ax.set_xlim(-0.5, k + 0.5)
+        ax.set_xlabel("demonstrations given to the solver")
+    axes[0][0].set_ylabel("programs")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_execution_vs_quality(config: ExperimentConfig, points: list[QualityPoint], path: Path) -> None:
+    """Execution accuracy against spec quality, one line per filter; the network's kept checkpoints and
+    the noisy oracle in separate panels (different sources of error)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = [(s, t) for s, t in (("checkpoint", "network at kept checkpoints"), ("noise", "oracle + noise"))
+              if any(p.source == s for p in points)] or [("-", "no spec-quality runs in this config")]
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4), squeeze=False)
+    for ax, (source, title) in zip(axes[0], panels, strict=True):
+        for filter_mode in config.filters:
+            mine = sorted((p.quality, p.execution) for p in points if p.source == source and p.filter == filter_mode
+                          and p.quality is not None and p.execution is not None)
+            if mine:
+                ax.plot([m[0] for m in mine], [m[1] for m in mine], "-o", label=filter_mode)
+        if ax.lines:
+            ax.legend(fontsize=8)
+        ax.set_title(f"{config.env}: {title}")
+        ax.set_xlabel("demonstrations exactly right (%)")
+        ax.set_ylabel("execution accuracy (%)")
+        ax.set_xlim(0, 100)
+        ax.set_ylim(0, 100)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_calibration(config: ExperimentConfig, calibrated: dict[str, dict[str, Any]], path: Path) -> None:
+    """Token accuracy per confidence bin against the bin's middle; the diagonal is perfect calibration."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), squeeze=False)
+    for ax, kind in zip(axes[0], ("action", "perception"), strict=True):
+        ax.plot([0, 1], [0, 1], ":", color="grey", label="perfectly calibrated")
+        for name, data in calibrated.items():
+            edges = data["edges"]
+            xs, ys = [], []
+            for i, (tokens, right) in enumerate(zip(data[kind]["tokens"], data[kind]["correct"], strict=True)):
+                if tokens:
+                    xs.append((edges[i] + edges[i + 1]) / 2)
+                    ys.append(right / tokens)
+            ax.plot(xs, ys, "-o", label=f"{name} (step {data.get('checkpoint_step')})")
+        ax.set_title(f"{config.env}: {kind} tokens")
+        ax.set_xlabel("confidence (bin middle)")
+        ax.set_ylabel("fraction right (dataset ground truth)")
+        ax.set_xlim(0, 1.02)
+        ax.set_ylim(0, 1.02)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+# A difference of execution accuracy below this (percentage points) is reported as no difference.
+SAME_WITHIN = 0.5
+
+
+def _level(point: QualityPoint) -> str:
+    return f"step {int(point.level)}" if point.source == "checkpoint" else f"noise p = {point.level:g}"
+
+
+def quality_section(config: ExperimentConfig, points: list[QualityPoint]) -> list[str]:
+    """The spec-quality table and, computed from it, where filtering helps and where it does not."""
+    if not points:
+        return []
+    groups: dict[tuple[str, int | None, float], dict[str, QualityPoint]] = {}
+    for p in points:
+        groups.setdefault((p.source, p.seed, p.level), {})[p.filter] = p
+    lines = ["## Filtering against spec quality", "",
+             "The same pipeline on specs of several qualities: the network at its kept checkpoints "
+             "(`[train] keep_checkpoints`) and the ground truth with each token corrupted with probability p "
+             "(`[infer] noise`, docs/specs.md). Quality is the fraction of demonstrations whose actions and "
+             "perceptions are all right (from the specs' `.summary.json`); execution accuracy (%) from the results "
+             "files; `no_demos` counts programs for which the filter kept no demonstration.", "",
+             "| specs | seed | demos exactly right (%) | " + " | ".join(config.filters) + " | no_demos | files |",
+             "|---" * (5 + len(config.filters)) + "|"]
+    verdicts = []
+    for (_, seed, _), by_filter in sorted(groups.items(), key=lambda g: (g[0][0], g[0][1] or 0, g[0][2])):
+        first = next(iter(by_filter.values()))
+        no_demos = ", ".join(f"{f}: {by_filter[f].counts.get('no_demos', 0)}" for f in config.filters if f in by_filter)
+        lines.append(f"| {_level(first)} | {'-' if seed is None else seed} | {_fmt(first.quality)} | "
+                     + " | ".join(_fmt(by_filter[f].execution) if f in by_filter else "-" for f in config.filters)
+                     + f" | {no_demos} | {first.specs} |")
+        verdicts.append(_verdict(first, by_filter))
+    lines += ["", f"Where filtering helps (a difference under {SAME_WITHIN} points counts as none):", "",
+              *[f"* {v}" for v in verdicts], ""]
+    return lines
+
+
+def _verdict(first: QualityPoint, by_filter: dict[str, QualityPoint]) -> str:
+    where = f"{_level(first)} ({_fmt(first.quality)} % of demos exactly right)"
+    none = by_filter.get("none")
+    others = {f: p for f, p in by_filter.items() if f != "none" and p.execution is not None}
+    if none is None or none.execution is None or not others:
+        return f"{where}: no `none` run to compare with"
+    best_filter, best = max(others.items(), key=lambda item: item[1].execution)
+    gain = best.execution - none.execution
+    text = f"{where}: none {_fmt(none.execution)}, " + ", ".join(f"{f} {_fmt(p.execution)}" for f, p in others.items())
+    if gain >= SAME_WITHIN:
+        text += f"; filtering helps ({best_filter} +{gain:.1f} points)"
+    elif gain > -SAME_WITHIN:
+        text += "; filtering makes no difference"
+        if first.quality is not None and first.quality >= 100 - SAME_WITHIN:
+            text += " (the specs are right, there is nothing to filter out)"
+    else:
+        text += f"; filtering hurts (best {best_filter} {gain:.1f} points)"
+    emptied = {f: p.counts.get("no_demos", 0) for f, p in others.items() if p.counts.get("no_demos", 0)}
+    if emptied and gain < SAME_WITHIN:
+        # Why it did not help: the confidences ruled out every demonstration of these programs.
+        text += "; the filter kept no demonstration of " + ", ".join(f"{n} programs ({f})" for f, n in emptied.items())
+    order = [by_filter[f].execution for f in ("none", "static", "dynamic") if f in by_filter]
+    if len(order) == 3 and not (order[0] <= order[1] + SAME_WITHIN and order[1] <= order[2] + SAME_WITHIN):
+        text += "; the ordering none <= static <= dynamic fails here"
+    return text
+
+
 def write_report(config: ExperimentConfig, run_dir: Path, timing: dict[str, Any]) -> Path:
     cells = collect(config, run_dir)
     kept = kept_demos(config, run_dir)
     calls = longest_calls(config, run_dir)
-    write_json_atomic(run_dir / "results.json", results_document(config, cells, kept))
+    quality = quality_points(config, run_dir)
+    calibrated = calibration(config, run_dir)
+    write_json_atomic(run_dir / "results.json", results_document(config, cells, kept, quality, calibrated))
     plots = run_dir / "plots"
     plots.mkdir(exist_ok=True)
     plot_execution_vs_k(config, cells, plots / "execution_vs_k.png")
     plot_histograms(calls, "longest solver call per program (s)", "Longest solver call", plots / "longest_call.png",
                     log=True)
-    plot_histograms({f: [float(v) for v in vs] for f, vs in kept.items()}, "demonstrations kept",
-                    "Demonstrations kept by the filter", plots / "kept_demos.png")
+    plot_kept_demos(kept, kept_k(config), plots / "kept_demos.png")
+    if quality:
+        plot_execution_vs_quality(config, quality, plots / "execution_vs_quality.png")
+    if calibrated:
+        plot_calibration(config, calibrated, plots / "calibration.png")
     benchmark = PAPER_BENCHMARK[config.env]
     lines = [f"# {config.name}: results", "",
              f"Config: `{config.path}` (copied to `config.toml`); environment `{config.env}`; seeds "
@@ -224,6 +455,7 @@ def write_report(config: ExperimentConfig, run_dir: Path, timing: dict[str, Any]
              "directory); paper rows name the table they come from.", ""]
     for k in config.infer_k:
         lines += [f"## Accuracy (%), k = {k}", "", *_accuracy_table(config, cells, k), ""]
+    lines += quality_section(config, quality)
     lines += ["## Outcomes (programs, summed over seeds)", "",
               "From the same results files; `correct` = execution-correct.", "", *_failure_table(cells), ""]
     paper_timing = published.TIMING.get("vizdoom" if benchmark.startswith("vizdoom") else "karel", {})
@@ -238,12 +470,25 @@ def write_report(config: ExperimentConfig, run_dir: Path, timing: dict[str, Any]
                      f"{paper_timing.get('longest_solver_call_s', '-')} s |")
     lines += ["", "## Plots", "",
               "![Execution accuracy against k](plots/execution_vs_k.png)", "",
-              f"Execution accuracy against the number of observed demonstrations; the paper's curve is "
-              f"{published.FIGURE_3_SOURCE} (ViZDoom).", "",
+              "Execution accuracy against the number of observed demonstrations (k = "
+              f"{', '.join(map(str, config.infer_k))}); "
+              + (f"the paper's curves are {published.FIGURE_3_SOURCE}." if has_paper_k_curve(config) else
+                 f"ours only: the paper's k-curve ({published.FIGURE_3_SOURCE}) is of the ViZDoom benchmark, "
+                 "not this one."), "",
               "![Longest solver call](plots/longest_call.png)", "",
               "Distribution of the longest solver call per program (from the solutions files).", "",
               "![Demonstrations kept](plots/kept_demos.png)", "",
-              "How many seen demonstrations each filter kept (from the solutions files' `kept_demos`).", ""]
+              f"How many of the k = {kept_k(config)} seen demonstrations each filter gave the solver, per outcome "
+              "(from the solutions files' `kept_demos`: the winning filter step's set when solved, the first "
+              "step's set otherwise).", ""]
+    if quality:
+        lines += ["![Execution accuracy against spec quality](plots/execution_vs_quality.png)", "",
+                  "Execution accuracy against the fraction of demonstrations exactly right, per filter (the table "
+                  "under *Filtering against spec quality*).", ""]
+    if calibrated:
+        lines += ["![Calibration](plots/calibration.png)", "",
+                  "Fraction of the specs' tokens that are right (against the dataset's ground truth) per confidence "
+                  "bin, from `plans infer`'s summaries; points under the diagonal are overconfident.", ""]
     report = run_dir / "report.md"
     write_text_atomic(report, "\n".join(lines))
     return report

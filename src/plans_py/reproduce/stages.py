@@ -8,6 +8,8 @@ atomically, so an interrupted run re-run with the same config finishes the same 
     models/seed_S/                   plans train            (one per seed)
     specs/oracle_kK.h5               plans infer --oracle   (ground truth: the ceiling)
     specs/seed_S_kK.h5               plans infer            (one per seed and k)
+    specs/seed_S_stepN_kK.h5         plans infer --step N   (one per kept checkpoint, [train] keep_checkpoints)
+    specs/oracle_noiseP_kK.h5        plans infer --oracle --noise P   (one per [infer] noise)
     solutions/SPECS_FILTER.jsonl     plans solve            (one per specs file and filter)
     results/SPECS_FILTER.json        plans evaluate
     results.json, report.md, plots/  the report
@@ -41,11 +43,13 @@ class Stage:
 class SolveRun:
     """One (specs, filter) combination, i.e. one cell of the paper's tables."""
 
-    specs_name: str  # "oracle_k10" or "seed_0_k10"
-    source: str  # "oracle" or "network"
+    specs_name: str  # "oracle_k10", "seed_0_k10", "seed_0_step250_k10", "oracle_noise0.1_k10"
+    source: str  # "oracle" or "network" (the main tables); "checkpoint" or "noise" (spec quality)
     seed: int | None
     k: int
     filter: str
+    step: int | None = None  # source "checkpoint": the kept training step
+    noise: float | None = None  # source "noise": the token corruption probability
 
     @property
     def name(self) -> str:
@@ -79,6 +83,40 @@ def solve_runs(config: ExperimentConfig) -> list[SolveRun]:
     return runs
 
 
+def checkpoint_specs_name(config: ExperimentConfig, seed: int, step: int) -> str:
+    """The specs of a kept checkpoint; the last step's are the main run's when they have the same k."""
+    if step >= int(config.train.get("steps", 0) or 0) and config.quality_k in config.infer_k:
+        return f"seed_{seed}_k{config.quality_k}"
+    return f"seed_{seed}_step{step}_k{config.quality_k}"
+
+
+def quality_runs(config: ExperimentConfig) -> list[SolveRun]:
+    """The spec-quality sweep: every kept checkpoint and every noise level, solved with every filter.
+    Runs whose specs are the main run's (the last checkpoint) are listed too, but solved only once."""
+    k = config.quality_k
+    runs = []
+    for seed in config.seeds:
+        for step in config.keep_steps:
+            for filter_mode in config.filters:
+                runs.append(SolveRun(checkpoint_specs_name(config, seed, step), "checkpoint", seed, k, filter_mode,
+                                     step=step))
+    for p in config.noise:
+        for filter_mode in config.filters:
+            runs.append(SolveRun(f"oracle_noise{p:g}_k{k}", "noise", None, k, filter_mode, noise=p))
+    return runs
+
+
+def _all_solve_runs(config: ExperimentConfig) -> list[SolveRun]:
+    """Each distinct (specs, filter) once, main runs first."""
+    seen: set[str] = set()
+    out = []
+    for run in solve_runs(config) + quality_runs(config):
+        if run.name not in seen:
+            seen.add(run.name)
+            out.append(run)
+    return out
+
+
 def stages(config: ExperimentConfig, run_dir: Path) -> list[Stage]:
     dataset = run_dir / "dataset"
     out: list[Stage] = []
@@ -103,9 +141,23 @@ def stages(config: ExperimentConfig, run_dir: Path) -> list[Stage]:
             command = ["infer", str(dataset), str(model), *common, "--batch-size", str(config.infer_batch_size),
                        "--device", config.device, "--out", str(specs)]
             out.append(Stage(f"infer seed {seed} k={k}", specs, plans_command(*command), specs.exists))
+    common = ["--split", config.infer_split, "--k", str(config.quality_k)]
+    for seed in config.seeds:
+        for step in config.keep_steps:
+            name = checkpoint_specs_name(config, seed, step)
+            if name == f"seed_{seed}_k{config.quality_k}":
+                continue  # the last checkpoint: the main run's specs
+            specs = run_dir / "specs" / f"{name}.h5"
+            command = ["infer", str(dataset), str(run_dir / "models" / f"seed_{seed}"), "--step", str(step), *common,
+                       "--batch-size", str(config.infer_batch_size), "--device", config.device, "--out", str(specs)]
+            out.append(Stage(f"infer seed {seed} step {step}", specs, plans_command(*command), specs.exists))
+    for p in config.noise:
+        specs = run_dir / "specs" / f"oracle_noise{p:g}_k{config.quality_k}.h5"
+        command = ["infer", str(dataset), "--oracle", "--noise", str(p), "--seed", "0", *common, "--out", str(specs)]
+        out.append(Stage(f"infer oracle noise {p:g}", specs, plans_command(*command), specs.exists))
     # "auto" leaves the choice to `plans solve`: Rosette where installed, else Z3 (printed and recorded).
     backend = [] if config.backend == "auto" else ["--backend", config.backend]
-    for run in solve_runs(config):
+    for run in _all_solve_runs(config):
         specs = run_dir / "specs" / f"{run.specs_name}.h5"
         solutions = run_dir / "solutions" / f"{run.name}.jsonl"
         command = ["solve", str(specs), "--filter", run.filter, *backend, "--profile", config.profile,
