@@ -16,12 +16,20 @@ import torch
 from plans_py.data.dataset import DatasetError
 from plans_py.data.defaults import KarelDatasetConfig
 from plans_py.data.karel_dataset import generate_dataset
-from plans_py.neural.checkpoint import CheckpointError, check_compatible, load_checkpoint
+from plans_py.neural.checkpoint import CheckpointError, check_compatible, kept_steps, load_checkpoint
 from plans_py.neural.data import Shapes, load_split
 from plans_py.neural.infer import demo_specs, infer_specs
-from plans_py.neural.metrics import exact_demos
+from plans_py.neural.metrics import calibration_counts, exact_demos
 from plans_py.neural.model import Prediction, build_model
-from plans_py.neural.train import TrainConfig, TrainConfigError, lr_at, read_config, to_device, train
+from plans_py.neural.train import (
+    TrainConfig,
+    TrainConfigError,
+    keep_steps,
+    lr_at,
+    read_config,
+    to_device,
+    train,
+)
 from plans_py.synth.specs import Specs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -76,6 +84,43 @@ def test_resume_continues_with_same_weights(dataset, tmp_path, options):
     assert [r["step"] for r in metric_rows(parts)] == [r["step"] for r in metric_rows(whole)]
 
 
+def test_kept_checkpoints_are_the_same_after_a_resume(dataset, tmp_path):
+    config = tiny("aligned", 8, checkpoint_every=4, keep_checkpoints=[0.25, 0.5, 1.0])
+    assert keep_steps(config) == (2, 4, 8)
+    whole = tmp_path / "whole"
+    train(dataset, whole, config)
+    assert kept_steps(whole) == [2, 4, 8]
+    parts = tmp_path / "parts"
+
+    def interrupt(step, total, row):
+        if step == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(dataset, parts, config, progress=interrupt)
+    # Step 2 is no multiple of checkpoint_every, but a kept step is always checkpointed.
+    assert kept_steps(parts) == [2] and load_checkpoint(parts)["step"] == 2
+    train(dataset, parts, config)
+    assert kept_steps(parts) == [2, 4, 8]
+    for step in (2, 4, 8):
+        a, b = load_checkpoint(whole, step=step), load_checkpoint(parts, step=step)
+        assert a["step"] == b["step"] == step
+        for name, tensor in a["model"].items():
+            assert torch.equal(tensor, b["model"][name]), (step, name)
+    early, final = load_checkpoint(whole, step=2)["model"], load_checkpoint(whole)["model"]
+    assert any(not torch.equal(early[n], final[n]) for n in final)  # a copy of its step, not of the end
+    with pytest.raises(CheckpointError, match="kept steps: 2, 4, 8"):
+        load_checkpoint(whole, step=3)
+    summary = infer_specs(dataset, whole, tmp_path / "early.h5", k=2, step=2)
+    assert summary["checkpoint_step"] == 2
+
+
+@pytest.mark.parametrize("fractions", [[0.0], [1.5], ["half"], [True]])
+def test_keep_checkpoints_must_be_fractions(fractions):
+    with pytest.raises(TrainConfigError, match="keep_checkpoints"):
+        tiny("aligned", 8, keep_checkpoints=fractions)
+
+
 def test_resume_refuses_another_architecture(dataset, tmp_path):
     train(dataset, tmp_path / "run", tiny("aligned", 2))
     with pytest.raises(CheckpointError, match="arch"):
@@ -123,6 +168,25 @@ def ground_truth_prediction(split, rows) -> tuple[Prediction, tuple]:
     ), (lengths, actions, percepts)
 
 
+def test_calibration_counts_the_specs_tokens_by_confidence(dataset):
+    split = load_split(dataset, "val", k=K)
+    prediction, (lengths, actions, percepts) = ground_truth_prediction(split, np.arange(2))
+    n = (lengths - 1).tolist()
+    total_actions, total_states = sum(n), sum(length for length in lengths.tolist())
+    exact = calibration_counts(prediction, lengths, actions, percepts)
+    assert sum(exact["action"]["tokens"]) == exact["action"]["tokens"][-1] == total_actions
+    assert exact["action"]["correct"] == exact["action"]["tokens"]
+    assert sum(exact["perception"]["tokens"]) == total_states * percepts.shape[-1]
+    # One wrong action at confidence 0.55, and demo 1 ends one step late (a token past the true end).
+    prediction.actions[0, 0] = (prediction.actions[0, 0] + 1) % 5
+    prediction.action_conf[0, 0] = 0.55
+    prediction.num_actions[1] += 1
+    counts = calibration_counts(prediction, lengths, actions, percepts)["action"]
+    assert counts["tokens"][1] == 1 and counts["correct"][1] == 0  # bin [0.5, 0.6)
+    assert sum(counts["tokens"]) == total_actions + 1
+    assert sum(counts["tokens"]) - sum(counts["correct"]) == 2
+
+
 def test_exactness_of_predictions(dataset):
     split = load_split(dataset, "val", k=K)
     prediction, (lengths, actions, percepts) = ground_truth_prediction(split, np.arange(2))
@@ -161,6 +225,10 @@ def test_infer_writes_specs(dataset, tmp_path, arch):
             assert ((demo.perception_conf >= 0.5) & (demo.perception_conf <= 1)).all()  # 2-way softmax
     if arch == "aligned":  # the end follows from the frame count: never dropped
         assert summary["dropped_demos"] == 0
+    # The calibration counts exactly the tokens that reached the specs.
+    calibration = summary["calibration"]
+    assert sum(calibration["action"]["tokens"]) == sum(len(d.actions) for p in programs for d in p.demos)
+    assert sum(calibration["perception"]["tokens"]) == sum(d.perceptions.size for p in programs for d in p.demos)
 
 
 def test_bad_inputs_raise_clear_errors(dataset, tmp_path):

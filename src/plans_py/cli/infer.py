@@ -22,8 +22,11 @@ from plans_py.cli.common import check_device_option
 @click.option("--noise", type=click.FloatRange(0, 1, max_open=True), default=0.0, show_default=True,
               help="--oracle only: corrupt each token with this probability, with a low confidence.")
 @click.option("--seed", type=int, default=0, show_default=True, help="--oracle only: seed of the noise.")
+@click.option("--step", type=click.IntRange(1), default=None,
+              help="Network only: the checkpoint kept at this step (RUN_DIR/checkpoints/step_N.pt, see "
+                   "[train] keep_checkpoints) instead of the last one.")
 def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, split: str, k: int | None,
-          batch_size: int, device: str, noise: float, seed: int) -> None:
+          batch_size: int, device: str, noise: float, seed: int, step: int | None) -> None:
     """Write OUT (specs.h5): per program and seen demonstration, the inferred actions and perceptions
     with a confidence per token.
 
@@ -36,6 +39,9 @@ def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, spli
         raise click.UsageError("give either RUN_DIR (a trained network) or --oracle, not both or neither")
     if not oracle and noise:
         raise click.UsageError("--noise is for --oracle specs only")
+    if oracle and step is not None:
+        raise click.UsageError("--step is for a network's kept checkpoints only, not --oracle")
+
     from plans_py.guards import check_output, dataset_files, run_files
 
     inputs = [*dataset_files(dataset_dir), *(run_files(run_dir) if run_dir is not None else [])]
@@ -53,12 +59,12 @@ def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, spli
                 raise click.ClickException(f"network inference is unavailable here ({error}); use --oracle") from None
 
             summary = infer_specs(dataset_dir, run_dir, out, split=split, k=k, batch_size=batch_size,
-                                  device=device, progress=bar)
+                                  device=device, progress=bar, step=step)
     from plans_py.files import write_json_atomic
 
     # Kept beside the specs so that reports can quote it (e.g. inference time per program).
     write_json_atomic(f"{out}.summary.json", summary)
-    click.echo(", ".join(f"{key}: {value}" for key, value in summary.items()))
+    click.echo(", ".join(f"{key}: {value}" for key, value in summary.items() if key != "calibration"))
 
 
 class _bar:

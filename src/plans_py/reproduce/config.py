@@ -12,6 +12,7 @@ from typing import Any
 
 from plans_py.config_values import (
     ConfigValueError,
+    Table,
     expect_bool,
     expect_choice,
     expect_choice_list,
@@ -47,6 +48,7 @@ class ExperimentConfig:
     infer_k: tuple[int, ...] = (10,)
     infer_batch_size: int = 32
     oracle: bool = True
+    noise: tuple[float, ...] = ()  # --oracle --noise p specs, solved with every filter (docs/specs.md)
     filters: tuple[str, ...] = FILTERS
     backend: str = "auto"
     profile: str = "paper"
@@ -55,15 +57,37 @@ class ExperimentConfig:
     device: str = "cpu"
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
 
+    @property
+    def quality_k(self) -> int:
+        """k of the spec-quality runs (kept checkpoints, noisy oracle): the k the network trains with."""
+        return int(self.train.get("k", 10))
+
+    @property
+    def keep_steps(self) -> tuple[int, ...]:
+        from plans_py.neural.keep import keep_steps
+
+        return keep_steps(self.train.get("keep_checkpoints", []), int(self.train.get("steps", 10000)))
+
 
 _TABLES = {
     "experiment": ("name", "env", "seeds", "device"),
     "dataset": None,  # keys depend on the env: plans_py.data.dataset_config
     "train": None,  # plans_py.neural.train.train_table_values
-    "infer": ("split", "k", "batch_size", "oracle"),
+    "infer": ("split", "k", "batch_size", "oracle", "noise"),
     "solve": ("filters", "backend", "profile", "timeout", "workers"),
 }
 SPLITS = ("train", "test", "val")
+
+
+def expect_probability_list(table: Table, key: str) -> list[float]:
+    """`table[key]`: a list of probabilities strictly between 0 and 1 (empty when absent)."""
+    values = table.values.get(key, [])
+    if not isinstance(values, list) or not all(
+        isinstance(p, int | float) and not isinstance(p, bool) and 0 < p < 1 for p in values
+    ):
+        raise ConfigError(f"{table.where(key)} = {values!r}: expected a list of token corruption probabilities "
+                          "in (0, 1)")
+    return [float(p) for p in values]
 
 
 def load_config(path: str | Path) -> ExperimentConfig:
@@ -99,6 +123,7 @@ def load_config(path: str | Path) -> ExperimentConfig:
         infer_k=tuple(expect_int_list(infer, "k", [10], minimum=1, scalar_ok=True, empty_ok=False)),
         infer_batch_size=expect_int(infer, "batch_size", 32, minimum=1),
         oracle=oracle,
+        noise=tuple(expect_probability_list(infer, "noise")),
         filters=tuple(expect_choice_list(solve, "filters", FILTERS, list(FILTERS))),
         backend=expect_choice(solve, "backend", BACKENDS, "auto"),
         profile=expect_choice(solve, "profile", PROFILES, "paper"),
