@@ -209,6 +209,13 @@ def _command_names(pids: set[int]) -> list[str]:
     return names
 
 
+def _command_line(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").replace("\0", " ")
+    except OSError:
+        return ""
+
+
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
 def test_solve_workers_die_with_plans_solve(noisy_specs, tmp_path, sig):
     command = [*PLANS, "solve", str(noisy_specs), "--out", str(tmp_path / "s.jsonl"), "--backend", "z3",
@@ -232,6 +239,23 @@ def test_the_dataset_writer_dies_with_plans_generate(tmp_path):
             "k.SHARD_SIZE = 5\n"
             f"k.generate_dataset({str(tmp_path / 'ds')!r}, KarelDatasetConfig(num_train=5000, num_test=0, num_val=0))")
     children, _ = start_and_kill([sys.executable, "-c", code], lambda found: len(found) >= 1)
+    assert_all_gone(children)
+
+
+def test_the_vizdoom_engine_dies_with_its_worker():
+    """The vizdoom library starts its engine itself; a SIGKILLed worker must not leave it running."""
+    from plans_py.envs.vizdoom import engine_problem
+
+    problem = engine_problem()
+    if problem:
+        pytest.skip(f"the ViZDoom engine cannot start here: {problem}")
+    code = "import time\nfrom plans_py.envs.vizdoom import DoomGame\ngame = DoomGame()\ntime.sleep(120)"
+
+    def ready(found: set[int]) -> bool:  # the engine is up and its reaper started (DoomGame() returned)
+        return "vizdoom" in _command_names(found) and any("--reap" in _command_line(pid) for pid in found)
+
+    children, _ = start_and_kill([sys.executable, "-c", code], ready)
+    assert "vizdoom" in _command_names(children)
     assert_all_gone(children)
 
 

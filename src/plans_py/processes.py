@@ -19,6 +19,11 @@ Run as a script (`python -S processes.py PROGRAM ARGS...`) it is the launcher th
 parent-death signal of its process group leader: Rosette starts z3 itself, out of our reach, so the
 Racket worker is given a small shell script that execs this (see synth/rosette_backend.py). The
 script part uses the standard library only and runs without site-packages.
+
+Run as `python -S processes.py --reap PID...` it is the reaper of `kill_when_gone`: the vizdoom
+library starts its engine process itself, so a worker that is SIGKILLed would leave the engine
+running. The reaper holds the read end of a pipe from the worker; when the worker is gone, however
+it ended, the kernel closes the write end and the reaper kills the engine.
 """
 
 from __future__ import annotations
@@ -127,6 +132,60 @@ def run_child(command: Sequence[str], grace_s: float = 10.0) -> int:
         raise
 
 
+def child_pids(name: str, parent: int | None = None) -> list[int]:
+    """Live children of `parent` (default: this process) whose executable is called `name` (/proc)."""
+    parent = os.getpid() if parent is None else parent
+    found = []
+    for entry in os.listdir("/proc") if os.path.isdir("/proc") else []:
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as handle:
+                # "pid (comm) state ppid ...": comm may hold spaces, so split after its closing bracket.
+                fields = handle.read().rsplit(")", 1)[1].split()
+            if int(fields[1]) == parent and os.path.basename(os.readlink(f"/proc/{entry}/exe")) == name:
+                found.append(int(entry))
+        except (OSError, IndexError, ValueError):
+            continue  # gone meanwhile, or not ours to read
+    return found
+
+
+class Reaper:
+    """Kills `pids` once this process is gone, unless `release()` was called first (a normal close)."""
+
+    def __init__(self, pids: Sequence[int]) -> None:
+        self.pids = tuple(pids)
+        # A session of its own, so Ctrl-C in the terminal does not end the reaper before the engine.
+        self._process = subprocess.Popen(
+            [sys.executable, "-S", "-E", os.path.abspath(__file__), "--reap", *map(str, self.pids)],
+            stdin=subprocess.PIPE, start_new_session=True,
+        )
+
+    def release(self) -> None:
+        """The pids ended normally: stop the reaper without killing anything (their numbers may be reused)."""
+        with contextlib.suppress(OSError, ValueError):
+            self._process.stdin.write(b"release\n")
+            self._process.stdin.close()
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self._process.wait(5)
+
+
+def kill_when_gone(pids: Sequence[int]) -> Reaper | None:
+    """A reaper for children that a library started out of our reach (None when there are none)."""
+    return Reaper(pids) if pids else None
+
+
+def _reap(pids: list[str]) -> None:
+    """The reaper: wait for the pipe from the worker to close; kill `pids` unless it said `release`."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    said = sys.stdin.buffer.read()  # returns at EOF: the worker closed it or is gone
+    if b"release" in said:
+        return
+    for pid in pids:
+        with contextlib.suppress(ProcessLookupError, PermissionError, ValueError):
+            os.kill(int(pid), signal.SIGKILL)
+
+
 def launcher_script(program: str) -> str:
     """A /bin/sh script that runs `program` with its arguments, killed when its process group leader
     exits (used for the z3 that Rosette starts inside a Racket worker started with a new session)."""
@@ -149,4 +208,7 @@ def _launch(argv: list[str]) -> None:
 
 
 if __name__ == "__main__":
-    _launch(sys.argv[1:])
+    if sys.argv[1:2] == ["--reap"]:
+        _reap(sys.argv[2:])
+    else:
+        _launch(sys.argv[1:])

@@ -29,6 +29,7 @@ import numpy as np
 
 from plans_py.dsl.vocab import VIZDOOM
 from plans_py.envs.vizdoom_map import MAX_PER_CLASS, PLAYER_SCRIPT, SPAWN_SCRIPTS, map_path
+from plans_py.processes import child_pids, kill_when_gone
 
 # -- the room and the initial-state sampler (benchmark.md 5.5) ----------------------------------------
 
@@ -115,6 +116,7 @@ def sample_init(rng: np.random.RandomState) -> DoomInit:
 
 # -- actions and their timing (benchmark.md 5.4, 5.6) -------------------------------------------------
 
+ENGINE_EXECUTABLE = "vizdoom"  # the engine binary the vizdoom package starts for each DoomGame
 BUTTONS = (
     "MOVE_FORWARD", "MOVE_BACKWARD", "MOVE_LEFT", "MOVE_RIGHT", "TURN_LEFT", "TURN_RIGHT", "ATTACK",
     "SELECT_WEAPON1", "SELECT_WEAPON2", "SELECT_WEAPON3", "SELECT_WEAPON4", "SELECT_WEAPON5",
@@ -289,6 +291,8 @@ class DoomGame:
             shutil.rmtree(self._config_dir, ignore_errors=True)
             raise EngineUnavailable(f"the ViZDoom engine did not start: {error}") from None
         self.game = game
+        # The library starts the engine as our child but out of our reach: have it killed with us.
+        self._reaper = kill_when_gone(child_pids(ENGINE_EXECUTABLE))
         self._idle = [0] * len(BUTTONS)
         self._press = {
             index: [1 if b == ACTION_BUTTON[name] else 0 for b in range(len(BUTTONS))]
@@ -297,6 +301,8 @@ class DoomGame:
 
     def close(self) -> None:
         self.game.close()  # the engine writes its ini file here, so remove the directory afterwards
+        if self._reaper is not None:
+            self._reaper.release()
         shutil.rmtree(self._config_dir, ignore_errors=True)
 
     def __enter__(self) -> DoomGame:
