@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import pytest
 
 from plans_py.reproduce.config import ConfigError, load_config
@@ -71,3 +73,11 @@ def test_k_curve_puts_the_papers_figure_3_beside_vizdoom_only(tmp_path, env, pap
     assert ("paper: PLANS (dynamic)" in curves) == paper
     if paper:
         assert curves["paper: PLANS (dynamic)"][0] == [1, 5, 10, 15, 20, 25, 30, 35, 40]
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.toml")),
+                         ids=lambda p: p.stem)
+def test_every_shipped_config_passes_the_whole_check(path):
+    """A config in configs/ that the first stage would refuse is a bug of ours, not the user's."""
+    config = load_config(path)
+    assert config.name == path.stem and config.infer_k
