@@ -98,12 +98,14 @@ class FrameEncoder(nn.Module):
         return out
 
     def encode_valid(self, frames: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
-        """[N, T, H, W, C] -> [M, all_layers_dim] for the M real frames, in (demo, time) order.
+        """[N, T, H, W, C] -> [M, all_layers_dim] for the M real frames, in (demo, time) order."""
+        return self.encode_packed(frames[valid_mask(lengths, frames.shape[1])])
 
-        The flattened outputs (after batch norm) of the last layer and of every earlier one at most
-        ALIGNED_MAX_LAYER_FEATURES wide, concatenated: early layers keep the spatial detail that the
-        last one compresses away."""
-        x = frames[valid_mask(lengths, frames.shape[1])].permute(0, 3, 1, 2)
+    def encode_packed(self, frames: torch.Tensor) -> torch.Tensor:
+        """[M, H, W, C] -> [M, all_layers_dim]: the flattened outputs (after batch norm) of the last layer
+        and of every earlier one at most ALIGNED_MAX_LAYER_FEATURES wide, concatenated: early layers keep
+        the spatial detail that the last one compresses away."""
+        x = frames.permute(0, 3, 1, 2)
         outputs = []
         for index, layer in enumerate(self.net):
             x = layer(x)
@@ -406,33 +408,33 @@ class PairedModel(AlignedModel):
         self.perception_head = head(frame_width, 2 * shapes.num_perceptions)
 
     def _center(self, frames: torch.Tensor) -> torch.Tensor:
-        height, width = frames.shape[2], frames.shape[3]
-        top, left = (height - self.crop) // 2, (width - self.crop) // 2
-        return frames[:, :, top : top + self.crop, left : left + self.crop]
+        """The central crop x crop pixels of packed frames [M, H, W, C]."""
+        top, left = (frames.shape[1] - self.crop) // 2, (frames.shape[2] - self.crop) // 2
+        return frames[:, top : top + self.crop, left : left + self.crop]
 
     def _logits(self, frames, lengths):
         steps = int(lengths.max())
-        frames = frames[:, :steps] * self.scale
-        features = self.cnn.encode_valid(frames, lengths)  # [M, F], real frames packed in (demo, time) order
-        if self.crop:
-            features = torch.cat([features, self.center_cnn.encode_valid(self._center(frames), lengths)], dim=1)
         in_frames = valid_mask(lengths, steps)
+        # Everything runs on the M real frames, packed in (demo, time) order, and on the real pairs: a
+        # batch is padded to its longest demo, and scaling or stacking the padding would cost as much
+        # memory traffic as the CNNs themselves.
+        packed = frames[:, :steps][in_frames] * self.scale  # [M, H, W, C]
+        features = self.cnn.encode_packed(packed)
+        if self.crop:
+            features = torch.cat([features, self.center_cnn.encode_packed(self._center(packed))], dim=1)
         perception_logits = features.new_zeros(*in_frames.shape, 2 * self.shapes.num_perceptions)
         perception_logits[in_frames] = self.perception_head(features)
-        # Pair t stacks frames t and t + 1 along the channels; it exists for t < length - 1.
-        pair_lengths = (lengths - 1).clamp(min=0)
-        in_pairs = valid_mask(pair_lengths, steps - 1)
+        # Pair t of demo i stacks its frames t and t + 1 (packed at first[i] + t and the next) along the
+        # channels; it exists for t < length - 1.
+        in_pairs = valid_mask(lengths - 1, steps - 1)
         demo, time = in_pairs.nonzero(as_tuple=True)
         current = (torch.cumsum(lengths, 0) - lengths)[demo] + time
         action_logits = features.new_zeros(*in_pairs.shape, self.shapes.num_actions)
         if len(demo):
-            stacked = torch.cat([frames[:, :-1], frames[:, 1:]], dim=-1)  # [N, steps - 1, H, W, 2C]
+            stacked = torch.cat([packed[current], packed[current + 1]], dim=-1)  # [pairs, H, W, 2C]
             if self.pool > 1:
-                n, t = stacked.shape[:2]
-                stacked = F.avg_pool2d(stacked.flatten(0, 1).permute(0, 3, 1, 2), self.pool)
-                stacked = stacked.permute(0, 2, 3, 1).unflatten(0, (n, t))
-            pair_features = self.pair_cnn.encode_valid(stacked, pair_lengths)
-            inputs = torch.cat([pair_features, features[current], features[current + 1]], dim=1)
+                stacked = F.avg_pool2d(stacked.permute(0, 3, 1, 2), self.pool).permute(0, 2, 3, 1)
+            inputs = torch.cat([self.pair_cnn.encode_packed(stacked), features[current], features[current + 1]], dim=1)
             action_logits[in_pairs] = self.action_head(inputs)
         return steps, action_logits, perception_logits.unflatten(-1, (self.shapes.num_perceptions, 2))
 
