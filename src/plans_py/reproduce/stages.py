@@ -122,10 +122,15 @@ def _all_solve_runs(config: ExperimentConfig) -> list[SolveRun]:
     return out
 
 
-def stages(config: ExperimentConfig, run_dir: Path) -> list[Stage]:
+def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -> list[Stage]:
+    """Every stage of the run, in order. `generate_workers` only sets how many engine processes make a
+    ViZDoom dataset (the same dataset for any number, so it is not part of the stage's settings); Karel
+    generation stays the sequential, bit-exact stream."""
     dataset = run_dir / "dataset"
     out: list[Stage] = []
     generate = ["generate", GENERATE_COMMANDS[config.env], str(dataset), "--config", str(run_dir / "config.toml")]
+    if config.env != "karel" and generate_workers > 1:
+        generate += ["--workers", str(generate_workers)]
     generated = {"[experiment] env": config.env, **_table(config, "dataset")}
     out.append(Stage("generate", dataset, plans_command(*generate), lambda: (dataset / "generation.json").exists(),
                      generated))
