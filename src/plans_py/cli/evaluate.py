@@ -37,8 +37,8 @@ def evaluate(dataset_dir: Path, solutions: Path, out: Path, split: str, label: s
     from plans_py.data.dataset import Dataset
     from plans_py.evaluate.metrics import SemanticOptions, check_ids, evaluate_solutions, result_rows, summarize
     from plans_py.evaluate.report import format_summary
-    from plans_py.evaluate.solutions import read_solutions
-    from plans_py.files import write_json_atomic
+    from plans_py.formats.results import write_results
+    from plans_py.formats.solutions import read_solutions
     from plans_py.provenance import provenance
 
     options = SemanticOptions(enabled=semantic)
@@ -46,7 +46,7 @@ def evaluate(dataset_dir: Path, solutions: Path, out: Path, split: str, label: s
         options = dataclasses.replace(options, max_actions=semantic_max_actions)
     if semantic_max_nodes is not None:
         options = dataclasses.replace(options, max_nodes=semantic_max_nodes)
-    from plans_py.evaluate.solutions import check_dataset_identity
+    from plans_py.formats.solutions import check_dataset_identity
     from plans_py.guards import check_output, dataset_files
     from plans_py.identity import dataset_identity
 
@@ -80,6 +80,6 @@ def evaluate(dataset_dir: Path, solutions: Path, out: Path, split: str, label: s
         "summary": summarize(results, parsed, num_split),
         "programs": result_rows(results),
     }
-    write_json_atomic(out, record)
+    write_results(out, record)
     click.echo(format_summary(record))
     click.echo(f"wrote {out}")

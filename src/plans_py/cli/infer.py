@@ -42,11 +42,12 @@ def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, spli
     if oracle and step is not None:
         raise click.UsageError("--step is for a network's kept checkpoints only, not --oracle")
 
+    from plans_py.formats.specs import summary_path, write_summary
     from plans_py.guards import check_output, dataset_files, run_files
 
     inputs = [*dataset_files(dataset_dir), *(run_files(run_dir) if run_dir is not None else [])]
     check_output(out, "specs", inputs)
-    check_output(f"{out}.summary.json", "json", inputs, option="--out (its .summary.json)")
+    check_output(summary_path(out), "json", inputs, option="--out (its .summary.json)")
     with _bar() as bar:
         if oracle:
             from plans_py.synth.oracle import oracle_specs
@@ -60,10 +61,8 @@ def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, spli
 
             summary = infer_specs(dataset_dir, run_dir, out, split=split, k=k, batch_size=batch_size,
                                   device=device, progress=bar, step=step)
-    from plans_py.files import write_json_atomic
-
     # Kept beside the specs so that reports can quote it (e.g. inference time per program).
-    write_json_atomic(f"{out}.summary.json", summary)
+    write_summary(out, summary)
     click.echo(", ".join(f"{key}: {value}" for key, value in summary.items() if key != "calibration"))
 
 

@@ -1,4 +1,5 @@
-"""Reading demo2program datasets (`data.hdf5` + `id.txt`, benchmark.md 3 and 5.12), ours or published.
+"""Reading demo2program datasets (`data.hdf5` + `id.txt`, docs/datasets.md "Layout";
+formats/dataset.py), ours or published.
 
 Reading is tolerant where the original was sloppy (float64 or bool `per`, int16 frames, bytes
 strings, h5py-2 style scalars) and strict where it matters: a missing group or field, a wrong shape
@@ -15,13 +16,7 @@ import numpy as np
 
 from plans_py.data.defaults import SPLIT_SHUFFLE_SEED, SPLITS
 from plans_py.dsl.vocab import KAREL, VIZDOOM, Vocabulary
-
-DATA_FILE = "data.hdf5"
-ID_FILE = "id.txt"
-
-
-class DatasetError(ValueError):
-    """A file that is not a (complete) demo2program dataset."""
+from plans_py.formats.dataset import DATA_FILE, ID_FILE, DatasetError
 
 
 @dataclass(frozen=True)
@@ -83,7 +78,7 @@ def read_scalar(value) -> object:
 
 def split_ids(ids: list[str], num_train: int, num_test: int, num_val: int) -> dict[str, list[str]]:
     """dataset_karel.py `all_ids`: id.txt blocks, each shuffled by one RandomState(123) in order
-    train, test, val (benchmark.md 3.4), as in a fresh process."""
+    train, test, val (docs/datasets.md), as in a fresh process."""
     rng = np.random.RandomState(SPLIT_SHUFFLE_SEED)
     bounds = {"train": (0, num_train), "test": (num_train, num_train + num_test),
               "val": (num_train + num_test, num_train + num_test + num_val)}

@@ -1,6 +1,7 @@
 """Execution, program and sequence accuracy of synthesized programs, as PLANS counts them.
 
-Per program (plans-original.md 2.6, benchmark.md 4.3-4.4, docs/evaluation.md):
+Per program (docs/evaluation.md; PLANS' `solver.py` test step, demo2program's `karel_env/dsl` canonical
+form and accuracies):
 
 * execution-correct: the program reproduces every unseen demonstration. Judged by replay against the
   demonstration's ground-truth action and perception trace (`consistent`, PLANS' criterion) and, for
@@ -29,7 +30,7 @@ from plans_py.dsl.equivalence import DEFAULT_MAX_NODES, MAX_ACTIONS, karel_equiv
 from plans_py.dsl.semantics import Budget, compile_program, consistent, execute
 from plans_py.dsl.syntax import ParseError, parse, to_tokens
 from plans_py.dsl.vocab import Vocabulary
-from plans_py.evaluate.solutions import SETUP_KEYS, STATUSES, Solution, SolutionsFile
+from plans_py.formats.solutions import SETUP_KEYS, STATUSES, Solution, SolutionsFile
 
 # Every program ends in exactly one outcome; "correct" means execution-correct.
 OUTCOMES = ("correct", "wrong_program", "unparsable", *STATUSES[1:])

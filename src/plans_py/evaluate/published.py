@@ -1,7 +1,7 @@
 """The paper's published numbers, with their sources: the one place reports take them from.
 
 Source: Dang-Nhu, "PLANS: Neuro-Symbolic Program Learning from Videos", NeurIPS 2020
-(shared/spec/PLANS_paper.tex). Percentages; PLANS rows are mean and standard deviation over three
+(Tables 1-3 and section 5 of the paper). Percentages; PLANS rows are mean and standard deviation over three
 trained models, baselines are the best values reported by prior work.
 """
 

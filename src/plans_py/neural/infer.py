@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from plans_py.formats.specs import DemoSpec, ProgramSpec, SpecsWriter
 from plans_py.identity import dataset_identity
 from plans_py.neural.checkpoint import CHECKPOINT, check_compatible, kept_path, load_checkpoint, restore
 from plans_py.neural.data import Shapes, load_split
@@ -22,7 +23,6 @@ from plans_py.neural.metrics import CALIBRATION_EDGES, calibration_counts, exact
 from plans_py.neural.model import Prediction, build_model
 from plans_py.neural.train import autocast, resolve_device, to_device
 from plans_py.provenance import provenance
-from plans_py.synth.specs import DemoSpec, ProgramSpec, SpecsWriter
 
 
 def model_from_checkpoint(path: Path, state: dict, device: torch.device) -> torch.nn.Module:

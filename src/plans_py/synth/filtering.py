@@ -23,7 +23,7 @@ import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
-from plans_py.synth.specs import DemoSpec
+from plans_py.formats.specs import DemoSpec
 
 FILTER_MODES = ("none", "static", "dynamic")
 

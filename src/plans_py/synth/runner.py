@@ -16,6 +16,8 @@ from pathlib import Path
 
 from plans_py.dsl.vocab import vocabulary
 from plans_py.files import write_json_atomic
+from plans_py.formats.solutions import RESULT_KEYS, record_line
+from plans_py.formats.specs import Specs
 from plans_py.guards import KINDS, check_output, complete_lines_are_records, file_kind, same_path
 from plans_py.identity import file_sha256
 from plans_py.locks import exclusive_lock
@@ -23,9 +25,8 @@ from plans_py.processes import kill_pool, pool_kwargs
 from plans_py.provenance import provenance
 from plans_py.synth.backend import Backend
 from plans_py.synth.filtering import FilterConfig
-from plans_py.synth.search import RESULT_KEYS, SearchConfig, solve_program
+from plans_py.synth.search import SearchConfig, solve_program
 from plans_py.synth.sketches import profile as get_profile
-from plans_py.synth.specs import Specs
 
 BACKENDS = ("rosette", "z3")
 
@@ -214,7 +215,7 @@ def _run_solve(
 
         def write(record: dict) -> None:
             nonlocal finished
-            handle.write(json.dumps({key: record[key] for key in RESULT_KEYS}) + "\n")
+            handle.write(record_line(record))
             handle.flush()
             os.fsync(handle.fileno())
             counts[record["status"]] = counts.get(record["status"], 0) + 1

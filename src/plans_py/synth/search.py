@@ -18,16 +18,11 @@ from dataclasses import dataclass
 from plans_py.dsl.semantics import consistent
 from plans_py.dsl.syntax import to_string
 from plans_py.dsl.vocab import Vocabulary
+from plans_py.formats.solutions import RESULT_KEYS
+from plans_py.formats.specs import ProgramSpec
 from plans_py.synth.backend import Backend, Query, make_demos
 from plans_py.synth.filtering import FilterConfig, filter_steps
 from plans_py.synth.sketches import Profile, hoist_common_suffix, run_filled, to_program
-from plans_py.synth.specs import ProgramSpec
-
-RESULT_KEYS = (
-    "id", "status", "program", "sketch", "ladder_step", "filter_step", "filter_value", "kept_demos",
-    "filter_kept", "num_demos", "longest_call_s", "total_solver_s", "backend", "profile", "filter", "message",
-)
-STATUSES = ("solved", "unsat", "timeout", "error", "no_demos", "input_problem")
 
 
 @dataclass(frozen=True)
@@ -44,7 +39,7 @@ def solve_program(spec: ProgramSpec, backend: Backend, config: SearchConfig) -> 
     result = {key: None for key in RESULT_KEYS}
     result.update(id=spec.id, kept_demos=[], filter_kept=[], num_demos=len(spec.demos), longest_call_s=0.0,
                   total_solver_s=0.0, backend=backend.name, profile=config.profile.name, filter=config.filter.mode)
-    # The original failed a program whenever a seen demo lacked an end token (plans-original.md 6.C.18);
+    # PLANS' solver.py failed a program whenever a seen demo lacked an end token ("FAILURE - Input Problem");
     # plans2020 keeps that, paper only when no demonstration is left at all.
     if spec.dropped and (not spec.demos or config.profile.name == "plans2020"):
         return {**result, "status": "input_problem",

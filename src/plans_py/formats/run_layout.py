@@ -1,0 +1,88 @@
+"""The paths inside a `plans reproduce` run directory: the one place that spells them.
+
+    config.toml                      copy of the config the last run used (the stages read it)
+    stages.json                      per stage, the config values it depends on (reproduce/stages.py)
+    timing.json                      wall time per stage, and figures derived from it (reproduce/timing.py)
+    dataset/                         plans generate
+    models/seed_S/                   plans train            (one per seed)
+    specs/NAME.h5                    plans infer            (NAME: oracle_kK, seed_S_kK, seed_S_stepN_kK,
+                                                             oracle_noiseP_kK), with NAME.h5.summary.json
+    solutions/RUN.jsonl              plans solve            (RUN: NAME_FILTER), with RUN.jsonl.meta.json
+    results/RUN.json                 plans evaluate
+    results.json, report.md, plots/  the report
+
+Schema version: LAYOUT, recorded nowhere yet (a run directory is recognised by its stages.json); the
+layout is version 1 as long as these paths do not change.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from plans_py.formats.solutions import meta_path
+from plans_py.formats.specs import summary_path
+
+LAYOUT = "plans-run/1"
+GENERATION_DONE = "generation.json"  # plans generate writes it last: the dataset is complete
+
+
+@dataclass(frozen=True)
+class RunLayout:
+    """Every path of one run directory, from its root."""
+
+    root: Path
+
+    @property
+    def config(self) -> Path:
+        return self.root / "config.toml"
+
+    @property
+    def settings(self) -> Path:
+        return self.root / "stages.json"
+
+    @property
+    def timing(self) -> Path:
+        return self.root / "timing.json"
+
+    @property
+    def dataset(self) -> Path:
+        return self.root / "dataset"
+
+    @property
+    def dataset_done(self) -> Path:
+        return self.dataset / GENERATION_DONE
+
+    def model(self, seed: int) -> Path:
+        return self.root / "models" / f"seed_{seed}"
+
+    def specs(self, name: str) -> Path:
+        return self.root / "specs" / f"{name}.h5"
+
+    def specs_summary(self, name: str) -> Path:
+        return summary_path(self.specs(name))
+
+    def solutions(self, run: str) -> Path:
+        return self.root / "solutions" / f"{run}.jsonl"
+
+    def solutions_meta(self, run: str) -> Path:
+        return meta_path(self.solutions(run))
+
+    def results(self, run: str) -> Path:
+        return self.root / "results" / f"{run}.json"
+
+    @property
+    def report_results(self) -> Path:
+        return self.root / "results.json"
+
+    @property
+    def report(self) -> Path:
+        return self.root / "report.md"
+
+    @property
+    def plots(self) -> Path:
+        return self.root / "plots"
+
+    def relative(self, path: Path) -> Path:
+        """`path` relative to the run directory, as report.md quotes it."""
+        return path.relative_to(self.root)
