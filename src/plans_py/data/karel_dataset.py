@@ -11,7 +11,7 @@ blocks; each shard tries its block with its own state streams (seeded from (seed
 process. Shards are recorded in shard order, so the dataset does not depend on timing or on the number
 of workers. It is valid but not identical to the original one: a candidate is tried once (the original
 may redraw a rejected program and accept it later), its demos come from other streams, and its splits
-are not drawn from one depleting stream (benchmark.md 2.7-bis).
+are not drawn from one depleting stream (docs/datasets.md).
 """
 
 from __future__ import annotations
@@ -27,7 +27,6 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from plans_py.data.dataset import DATA_FILE, ID_FILE
 from plans_py.data.defaults import KarelDatasetConfig
 from plans_py.data.karel_generator import (
     Demo,
@@ -38,10 +37,21 @@ from plans_py.data.karel_generator import (
     generate,
 )
 from plans_py.data.numpy_draws import WordStream
+from plans_py.data.shards import (
+    COMPRESSION,
+    PARTIAL_DIR,
+    Candidate,
+    GenerationMismatch,  # noqa: F401 (raised here through shards; tests import it from this module)
+    config_diffs,
+    finished_mismatch,
+    merge_shards,
+    partial_mismatch,
+)
 from plans_py.dsl.syntax import parse, to_ids
 from plans_py.dsl.vocab import KAREL
 from plans_py.envs.karel import rollout_tensors
-from plans_py.files import atomic_path, write_json_atomic, write_text_atomic
+from plans_py.files import atomic_path, write_json_atomic
+from plans_py.formats.dataset import DATA_FILE, GENERATION_INFO, write_generation_info
 from plans_py.locks import exclusive_lock
 from plans_py.processes import kill_pool, pool_kwargs
 from plans_py.provenance import provenance
@@ -50,18 +60,15 @@ SHARD_SIZE = 500
 # Candidate programs per parallel shard (about 1 in 8 is accepted, so ~100 programs): small, so that
 # little work is wasted at the end of a run (the last shards still running are not needed).
 PARALLEL_SHARD_CANDIDATES = 800
-PARTIAL_DIR = ".partial"
 CHECKPOINT = "checkpoint.json"
 STREAMS = "streams.npz"
-GENERATION_INFO = "generation.json"
-COMPRESSION = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
 
 
 # -- arrays of one program ---------------------------------------------------------------------------
 
 
 def demo_arrays(demos: Sequence[Demo]) -> dict[str, np.ndarray]:
-    """s_h, s_h_len, a_h, a_h_len and per of a demo set, padded to its longest demo (benchmark.md 3.2)."""
+    """s_h, s_h_len, a_h, a_h_len and per of a demo set, padded to its longest demo (docs/datasets.md)."""
     longest = max(demo.num_states for demo in demos)
     first = demos[0].initial
     s_h = np.zeros((len(demos), longest, first.height, first.width, 16), dtype=bool)
@@ -83,9 +90,9 @@ def write_program(parent: h5py.Group, name: str, program: GeneratedProgram) -> N
             group.create_dataset(prefix + field, data=values, **options)
 
 
-def write_data_info(file: h5py.File, config: KarelDatasetConfig, max_demo_length: int, max_program_length: int) -> None:
-    info = file.create_group("data_info")
-    values = {
+def data_info(config: KarelDatasetConfig, max_demo_length: int, max_program_length: int) -> dict:
+    """The `data_info` values of a Karel dataset, in demo2program's order."""
+    return {
         "max_demo_length": max_demo_length,
         "dsl_type": "prob",
         "max_program_length": max_program_length,
@@ -97,8 +104,6 @@ def write_data_info(file: h5py.File, config: KarelDatasetConfig, max_demo_length
         "num_val": config.num_val,
         "num_test_demo_per_program": config.num_test_demo_per_program,
     }
-    for key, value in values.items():
-        info.create_dataset(key, data=value)
 
 
 # -- shards --------------------------------------------------------------------------------------------
@@ -154,10 +159,6 @@ def _candidate_blocks(config: KarelDatasetConfig) -> Iterator[list[str]]:
 # -- the whole job -------------------------------------------------------------------------------------
 
 
-class GenerationMismatch(ValueError):
-    """OUT_DIR holds a partial run made with other settings."""
-
-
 def _checkpoint_settings(config: KarelDatasetConfig, independent_shards: bool) -> dict:
     return {"config": asdict(config), "mode": "parallel" if independent_shards else "bit-exact"}
 
@@ -193,10 +194,7 @@ def _generate(
     if info_path.exists() and data_path.exists():
         done = json.loads(info_path.read_text())
         if done.get("settings") != settings:
-            raise GenerationMismatch(
-                f"{out_dir} already holds a dataset made with other settings ({info_path}); "
-                "choose another directory"
-            )
+            raise finished_mismatch(out_dir)
         if progress:
             progress(config.num_total)
         return data_path
@@ -205,17 +203,10 @@ def _generate(
     if checkpoint_path.exists():
         checkpoint = json.loads(checkpoint_path.read_text())
         if checkpoint["settings"] != settings:
-            diffs = [
-                f"{key}: {checkpoint['settings']['config'].get(key)!r} -> {value!r}"
-                for key, value in settings["config"].items()
-                if checkpoint["settings"]["config"].get(key) != value
-            ]
+            diffs = config_diffs(checkpoint["settings"]["config"], settings["config"])
             if checkpoint["settings"]["mode"] != settings["mode"]:
                 diffs.append(f"mode: {checkpoint['settings']['mode']} -> {settings['mode']}")
-            raise GenerationMismatch(
-                f"{out_dir} holds a partial dataset made with other settings ({'; '.join(diffs)}); "
-                "re-run with the same options, or use another directory"
-            )
+            raise partial_mismatch(out_dir, diffs)
     else:
         checkpoint = {"settings": settings, "shards": [], "programs": 0}
     # Shards newer than the checkpoint are leftovers of an interrupted write.
@@ -338,30 +329,18 @@ def _run_parallel(partial: Path, config: KarelDatasetConfig, checkpoint: dict, w
 
 def _merge(out_dir: Path, partial: Path, config: KarelDatasetConfig, checkpoint: dict, settings: dict) -> None:
     """Copy the shards' groups into data.hdf5 under their demo2program ids, in order."""
-    ids: list[str] = []
-    seen: set[str] = set()
-    longest_demo, longest_program = 0, 0
-    with atomic_path(out_dir / DATA_FILE) as tmp, h5py.File(tmp, "w") as out:
+
+    def candidates() -> Iterator[Candidate]:
         for name in checkpoint["shards"]:
             summary = read_shard_summary(partial / name)
             with h5py.File(partial / name, "r") as shard:
                 for position, (code, max_len) in enumerate(zip(summary.codes, summary.max_seen_length, strict=True)):
-                    if code in seen or len(ids) == config.num_total:
-                        continue
-                    seen.add(code)
-                    num_tokens = len(code.split())
-                    group_id = f"no_{len(ids)}_prog_len_{num_tokens}_max_s_h_len_{max_len}"
-                    shard.copy(shard[str(position)], out, name=group_id)
-                    ids.append(group_id)
-                    longest_demo = max(longest_demo, max_len)
-                    longest_program = max(longest_program, num_tokens)
-        if len(ids) != config.num_total:
-            raise RuntimeError(f"internal: merged {len(ids)} programs, expected {config.num_total}")
-        write_data_info(out, config, longest_demo, longest_program)
-    write_text_atomic(out_dir / ID_FILE, "".join(f"{i}\n" for i in ids))
-    write_json_atomic(
-        out_dir / GENERATION_INFO,
-        provenance("plans generate karel", settings=settings, seed=config.seed, num_programs=len(ids)),
+                    yield Candidate(shard[str(position)], code, code, max_len)
+
+    ids = merge_shards(out_dir, candidates(), config.num_total,
+                       lambda longest_demo, longest_program: data_info(config, longest_demo, longest_program))
+    write_generation_info(
+        out_dir, provenance("plans generate karel", settings=settings, seed=config.seed, num_programs=len(ids)),
     )
 
 

@@ -1,4 +1,5 @@
-"""Writing a ViZDoom dataset in the demo2program layout (benchmark.md 5.12), resumably and in parallel.
+"""Writing a ViZDoom dataset in the demo2program layout (demo2program's `vizdoom_env/generator.py`;
+docs/vizdoom.md), resumably and in parallel.
 
 The job is cut into shards of `SHARD_SIZE` programs. Shard k draws its initial states and its
 programs from two random streams seeded with (seed, k), so a shard's content depends only on the
@@ -7,7 +8,8 @@ engine. A shard is written atomically into OUT_DIR/.partial; a re-run skips the 
 When enough shards exist they are merged in shard order into `data.hdf5`, with `id.txt`,
 `generation.json` (provenance) and `stats.json` (the statistics of docs/vizdoom.md).
 
-Leakage (benchmark.md 5.13, Q6, Q7): the original merged ten sub-datasets so that the test split
+Leakage (docs/vizdoom.md, "Splits and leakage"; demo2program's `vizdoom_env/generate_dataset.sh` and
+`merge_datasets.py`): the original merged ten sub-datasets so that the test split
 came from one sub-dataset's train block, and same-seed sub-datasets held identical (program, worlds)
 attempts. Here the dataset is one stream of attempts split into id.txt blocks (train, test, val), and
 the merge drops any program whose program string *and* 50 initial states equal an earlier one, so no
@@ -26,35 +28,37 @@ import json
 import multiprocessing
 import shutil
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from plans_py.data.dataset import DATA_FILE, ID_FILE
 from plans_py.data.defaults import VizdoomDatasetConfig
+from plans_py.data.shards import (
+    COMPRESSION,
+    PARTIAL_DIR,
+    Candidate,
+    config_diffs,
+    finished_mismatch,
+    merge_shards,
+    partial_mismatch,
+)
 from plans_py.data.vizdoom_generator import GeneratedProgram, generate
 from plans_py.dsl.ast import iter_statements
 from plans_py.dsl.syntax import parse, to_ids
 from plans_py.dsl.vocab import VIZDOOM
 from plans_py.envs.vizdoom import FRAME_SIZE, POSITION_KEYS, SPAWNED_CLASSES, Rollout
-from plans_py.files import atomic_path, write_json_atomic, write_text_atomic
+from plans_py.files import atomic_path, write_json_atomic
+from plans_py.formats.dataset import DATA_FILE, GENERATION_INFO, write_generation_info
 from plans_py.locks import exclusive_lock
 from plans_py.processes import kill_pool, pool_kwargs
 from plans_py.provenance import provenance
 
 SHARD_SIZE = 10
-PARTIAL_DIR = ".partial"
 SETTINGS = "settings.json"
-GENERATION_INFO = "generation.json"
 STATS = "stats.json"
-COMPRESSION = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
-
-
-class GenerationMismatch(ValueError):
-    """OUT_DIR holds a (partial) dataset made with other settings."""
 
 
 # -- arrays of one program ---------------------------------------------------------------------------
@@ -90,7 +94,7 @@ def write_program(parent: h5py.Group, name: str, program: GeneratedProgram) -> N
     group = parent.create_group(name)
     group.create_dataset("program", data=np.array(to_ids(program.program, VIZDOOM), dtype=np.int8))
     demos = program.seen + program.unseen
-    length = max(demo.num_states for demo in demos)  # T over all 50 demos (benchmark.md 5.12)
+    length = max(demo.num_states for demo in demos)  # T over all 50 demos (demo2program's vizdoom_env/generator.py)
     positions = max(len(group) for demo in demos for group in demo.init.groups())
     for prefix, subset in (("", program.seen), ("test_", program.unseen)):
         for field, values in demo_arrays(subset, length, positions).items():
@@ -195,10 +199,7 @@ def _generate(
     if (out_dir / GENERATION_INFO).exists() and data_path.exists():
         done = json.loads((out_dir / GENERATION_INFO).read_text())
         if done.get("settings") != settings or done.get("num_programs") != config.num_total:
-            raise GenerationMismatch(
-                f"{out_dir} already holds a dataset made with other settings ({out_dir / GENERATION_INFO}); "
-                "choose another directory"
-            )
+            raise finished_mismatch(out_dir)
         if progress:
             progress(config.num_total)
         return data_path
@@ -208,15 +209,7 @@ def _generate(
     if settings_path.exists():
         before = json.loads(settings_path.read_text())
         if before != settings:
-            diffs = [
-                f"{key}: {before['config'].get(key)!r} -> {value!r}"
-                for key, value in settings["config"].items()
-                if before["config"].get(key) != value
-            ] or ["shard format"]
-            raise GenerationMismatch(
-                f"{out_dir} holds a partial dataset made with other settings ({'; '.join(diffs)}); "
-                "re-run with the same options, or use another directory"
-            )
+            raise partial_mismatch(out_dir, config_diffs(before["config"], settings["config"]) or ["shard format"])
     else:
         write_json_atomic(settings_path, settings)
     _run_shards(partial, config, workers, progress)
@@ -275,9 +268,9 @@ def _make_shards(partial: Path, config: VizdoomDatasetConfig, shards: list[int],
     pool.shutdown()
 
 
-def write_data_info(file: h5py.File, config: VizdoomDatasetConfig, max_demo: int, max_program: int, max_pos: int):
-    info = file.create_group("data_info")
-    values = {
+def data_info(config: VizdoomDatasetConfig, max_demo: int, max_program: int, max_pos: int) -> dict:
+    """The `data_info` values of a ViZDoom dataset, in demo2program's order."""
+    return {
         "max_demo_length": max_demo,
         "max_program_length": max_program,
         "num_program_tokens": VIZDOOM.num_tokens,
@@ -295,46 +288,40 @@ def write_data_info(file: h5py.File, config: VizdoomDatasetConfig, max_demo: int
         "vizdoom_max_init_pos_len": max_pos,
         "perception_type": "simple",
     }
-    for key, value in values.items():
-        info.create_dataset(key, data=value)
 
 
 def _merge(out_dir: Path, partial: Path, config: VizdoomDatasetConfig, settings: dict) -> None:
     """Copy the shards' groups into data.hdf5 under their demo2program ids, in shard order."""
-    ids: list[str] = []
-    keys: set[str] = set()
     stats = _Stats(config)
-    longest_demo = longest_program = longest_pos = 0
-    shard = 0
-    with atomic_path(out_dir / DATA_FILE) as tmp, h5py.File(tmp, "w") as out:
-        while len(ids) < config.num_total:
+    longest_pos = 0
+
+    def candidates() -> Iterator[Candidate]:
+        shard = 0
+        while True:  # merge_shards stops once it has num_total programs
             path = partial / shard_name(shard)
             meta = read_shard_meta(path)
             with h5py.File(path, "r") as source:
                 for position, facts in enumerate(meta):
-                    if len(ids) == config.num_total:
-                        break
-                    if facts["key"] in keys:
-                        stats.duplicates += 1
-                        continue
-                    keys.add(facts["key"])
                     group = source[str(position)]
                     lengths = np.concatenate([group["s_h_len"][()], group["test_s_h_len"][()]])
-                    max_len = int(lengths.max())
-                    tokens = len(facts["code"].split())
-                    group_id = f"no_{len(ids)}_prog_len_{tokens}_max_s_h_len_{max_len}"
-                    source.copy(group, out, name=group_id)
-                    stats.add(len(ids), facts, group)
-                    ids.append(group_id)
-                    longest_demo = max(longest_demo, max_len)
-                    longest_program = max(longest_program, tokens)
-                    longest_pos = max(longest_pos, int(group["vizdoom_init_pos"].shape[2]))
+                    yield Candidate(group, facts["key"], facts["code"], int(lengths.max()), facts)
             shard += 1
-        write_data_info(out, config, longest_demo, longest_program, longest_pos)
-    write_text_atomic(out_dir / ID_FILE, "".join(f"{i}\n" for i in ids))
+
+    def copied(index: int, candidate: Candidate) -> None:
+        nonlocal longest_pos
+        stats.add(index, candidate.facts, candidate.group)
+        longest_pos = max(longest_pos, int(candidate.group["vizdoom_init_pos"].shape[2]))
+
+    def duplicate(candidate: Candidate) -> None:
+        stats.duplicates += 1
+
+    ids = merge_shards(out_dir, candidates(), config.num_total,
+                       lambda longest_demo, longest_program: data_info(config, longest_demo, longest_program,
+                                                                       longest_pos),
+                       on_copy=copied, on_duplicate=duplicate)
     write_json_atomic(out_dir / STATS, stats.summary())
-    write_json_atomic(
-        out_dir / GENERATION_INFO,
+    write_generation_info(
+        out_dir,
         provenance(f"plans generate {'vizdoom' if config.variant == 'main' else 'vizdoom-ifelse'}",
                    settings=settings, seed=config.seed, num_programs=len(ids)),
     )
