@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import time
 from pathlib import Path
 
 import click
@@ -42,14 +40,15 @@ def reproduce(config_path: Path, run_dir: Path, dry_run: bool, stop_after: str |
         return
     prepare_run_dir(config, run_dir, stage_list)
     clean_incomplete(run_dir)
-    timing_path = run_dir / "timing.json"
-    timing = json.loads(timing_path.read_text()) if timing_path.exists() else {"stages_s": {}}
+    from plans_py.files import write_json_atomic
+    from plans_py.formats.run_layout import RunLayout
+    from plans_py.reproduce.timing import derived_timing, load_timing, record_stage
+
+    layout = RunLayout(run_dir)
+    timing = load_timing(layout)
 
     def record(name: str, seconds: float) -> None:
-        from plans_py.files import write_json_atomic
-
-        timing["stages_s"][name] = timing["stages_s"].get(name, 0.0) + seconds
-        write_json_atomic(timing_path, timing)
+        record_stage(layout, timing, name, seconds)
 
     if stop_after is not None:
         names = [stage.name for stage in stage_list]
@@ -61,37 +60,8 @@ def reproduce(config_path: Path, run_dir: Path, dry_run: bool, stop_after: str |
         click.echo(f"stopped after '{names[matches[0]]}'; re-run without --stop-after to finish")
         return
     run_stages(stage_list, click.echo, record)
-    timing.update(_derived_timing(config, run_dir, timing))
-    from plans_py.files import write_json_atomic
-
-    write_json_atomic(timing_path, timing)
+    timing.update(derived_timing(config, layout, timing))
+    write_json_atomic(layout.timing, timing)
     report = write_report(config, run_dir, timing)
     click.echo(f"\n{summary_table(run_dir)}\n\nreport: {report}")
 
-
-def _derived_timing(config, run_dir: Path, timing: dict) -> dict:
-    """Per-model training time, per-program inference time, mean longest solver call per filter."""
-    from plans_py.reproduce.stages import solve_runs
-
-    stages_s = timing["stages_s"]
-    train = [stages_s[f"train seed {s}"] for s in config.seeds if f"train seed {s}" in stages_s]
-    infer = []
-    for seed in config.seeds:
-        for k in config.infer_k:
-            summary_path = run_dir / "specs" / f"seed_{seed}_k{k}.h5.summary.json"
-            if summary_path.exists():
-                infer.append(json.loads(summary_path.read_text()).get("seconds_per_program"))
-    longest: dict[str, list[float]] = {}
-    for run in solve_runs(config):
-        path = run_dir / "results" / f"{run.name}.json"
-        if path.exists():
-            label = "oracle specs" if run.source == "oracle" else f"{run.filter}, k={run.k}"
-            summary = json.loads(path.read_text())["summary"]
-            longest.setdefault(label, []).append(summary["timing"]["mean_longest_call_s"])
-    mean = lambda xs: sum(xs) / len(xs) if xs else None  # noqa: E731
-    return {
-        "train_s_per_model": mean(train),
-        "infer_s_per_program": mean([x for x in infer if x is not None]),
-        "mean_longest_call_s": {label: mean(values) for label, values in longest.items()},
-        "measured_at": time.strftime("%Y-%m-%d %H:%M:%S"),
-    }

@@ -25,11 +25,18 @@ from plans_py.config_values import (
     table_of,
 )
 from plans_py.data.dataset_config import dataset_config, num_seen_demos
+from plans_py.formats.dataset import DATA_FILE, GENERATION_INFO
+from plans_py.formats.run_layout import RunLayout
+from plans_py.synth.filtering import FILTER_MODES
+from plans_py.synth.runner import BACKENDS as SOLVER_BACKENDS
+from plans_py.synth.sketches import PROFILES as SOLVER_PROFILES
 
 ENVS = ("karel", "vizdoom", "vizdoom-ifelse")
-FILTERS = ("none", "static", "dynamic")
-BACKENDS = ("auto", "rosette", "z3")
-PROFILES = ("paper", "plans2020")
+# The solver's own names, so that a mode or profile added there is accepted here; "auto" is the
+# reproduce-only choice of `plans solve`'s default (Rosette where installed, else Z3).
+FILTERS = FILTER_MODES
+BACKENDS = ("auto", *SOLVER_BACKENDS)
+PROFILES = tuple(SOLVER_PROFILES)
 
 
 # A config file that cannot be run; the message names the file, table and key.
@@ -137,10 +144,10 @@ def load_config(path: str | Path) -> ExperimentConfig:
 def check_demo_counts(config: ExperimentConfig, run_dir: Path) -> None:
     """[infer] k and [train] k ask for at most as many seen demonstrations as the dataset has: the
     generated dataset's own count where RUN_DIR/dataset exists, else what [dataset] will make."""
-    from plans_py.data.dataset import DATA_FILE, Dataset
+    from plans_py.data.dataset import Dataset
 
-    dataset_dir = run_dir / "dataset"
-    if (dataset_dir / "generation.json").exists() and (dataset_dir / DATA_FILE).exists():
+    dataset_dir = RunLayout(run_dir).dataset
+    if (dataset_dir / GENERATION_INFO).exists() and (dataset_dir / DATA_FILE).exists():
         with Dataset(dataset_dir) as dataset:
             available, source = dataset.num_seen, f"{dataset_dir} has"
     else:

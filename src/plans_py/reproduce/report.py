@@ -17,6 +17,9 @@ from typing import Any
 
 from plans_py.evaluate import published
 from plans_py.files import write_json_atomic, write_text_atomic
+from plans_py.formats.results import read_results
+from plans_py.formats.run_layout import RunLayout
+from plans_py.formats.specs import read_summary
 from plans_py.reproduce.config import ExperimentConfig
 from plans_py.reproduce.stages import SolveRun, quality_runs, solve_runs
 
@@ -62,8 +65,8 @@ def collect(config: ExperimentConfig, run_dir: Path) -> list[Cell]:
         counts: Counter[str] = Counter()
         files = []
         for run in runs:
-            path = run_dir / "results" / f"{run.name}.json"
-            summary = _load(path)["summary"]
+            path = RunLayout(run_dir).results(run.name)
+            summary = read_results(path)["summary"]
             for metric in METRICS:
                 value = summary["accuracy"].get(metric)
                 if value is not None:
@@ -90,7 +93,7 @@ def kept_demos(config: ExperimentConfig, run_dir: Path) -> dict[str, dict[str, l
         if run.source != "network" or run.k != kept_k(config):
             continue
         by_status = kept.setdefault(run.filter, {})
-        for row in _solutions(run_dir / "solutions" / f"{run.name}.jsonl"):
+        for row in _solutions(RunLayout(run_dir).solutions(run.name)):
             by_status.setdefault(row["status"], []).append(len(row["kept_demos"]))
     return {mode: {status: sorted(v) for status, v in sorted(by_status.items())} for mode, by_status in kept.items()}
 
@@ -98,7 +101,7 @@ def kept_demos(config: ExperimentConfig, run_dir: Path) -> dict[str, dict[str, l
 def longest_calls(config: ExperimentConfig, run_dir: Path) -> dict[str, list[float]]:
     calls: dict[str, list[float]] = {}
     for run in solve_runs(config):
-        rows = _solutions(run_dir / "solutions" / f"{run.name}.jsonl")
+        rows = _solutions(RunLayout(run_dir).solutions(run.name))
         label = "oracle" if run.source == "oracle" else run.filter
         calls.setdefault(label, []).extend(float(row["longest_call_s"]) for row in rows)
     return calls
@@ -121,11 +124,12 @@ class QualityPoint:
 
 def quality_points(config: ExperimentConfig, run_dir: Path) -> list[QualityPoint]:
     points = []
+    layout = RunLayout(run_dir)
     for run in quality_runs(config):
-        specs = Path("specs") / f"{run.specs_name}.h5.summary.json"
-        results = Path("results") / f"{run.name}.json"
-        exact = _load(run_dir / specs).get("exact_demo_fraction")
-        summary = _load(run_dir / results)["summary"]
+        specs = layout.relative(layout.specs_summary(run.specs_name))
+        results = layout.relative(layout.results(run.name))
+        exact = read_summary(layout.specs(run.specs_name)).get("exact_demo_fraction")
+        summary = read_results(layout.results(run.name))["summary"]
         execution = summary["accuracy"].get("execution")
         level = run.step if run.source == "checkpoint" else run.noise
         points.append(QualityPoint(
@@ -143,7 +147,7 @@ def calibration(config: ExperimentConfig, run_dir: Path) -> dict[str, dict[str, 
         names = sorted({r.specs_name for r in solve_runs(config) if r.source == "network"})
     out = {}
     for name in names:
-        summary = _load(run_dir / "specs" / f"{name}.h5.summary.json")
+        summary = read_summary(RunLayout(run_dir).specs(name))
         if "calibration" in summary:
             out[name] = {"checkpoint_step": summary.get("checkpoint_step"), **summary["calibration"]}
     return out
@@ -434,8 +438,9 @@ def write_report(config: ExperimentConfig, run_dir: Path, timing: dict[str, Any]
     calls = longest_calls(config, run_dir)
     quality = quality_points(config, run_dir)
     calibrated = calibration(config, run_dir)
-    write_json_atomic(run_dir / "results.json", results_document(config, cells, kept, quality, calibrated))
-    plots = run_dir / "plots"
+    layout = RunLayout(run_dir)
+    write_json_atomic(layout.report_results, results_document(config, cells, kept, quality, calibrated))
+    plots = layout.plots
     plots.mkdir(exist_ok=True)
     plot_execution_vs_k(config, cells, plots / "execution_vs_k.png")
     plot_histograms(calls, "longest solver call per program (s)", "Longest solver call", plots / "longest_call.png",
@@ -489,7 +494,7 @@ def write_report(config: ExperimentConfig, run_dir: Path, timing: dict[str, Any]
         lines += ["![Calibration](plots/calibration.png)", "",
                   "Fraction of the specs' tokens that are right (against the dataset's ground truth) per confidence "
                   "bin, from `plans infer`'s summaries; points under the diagonal are overconfident.", ""]
-    report = run_dir / "report.md"
+    report = layout.report
     write_text_atomic(report, "\n".join(lines))
     return report
 
@@ -504,7 +509,7 @@ def _fmt_seconds(value: float | None) -> str:
 
 def summary_table(run_dir: Path) -> str:
     """The headline table of a finished run, for the terminal and the README."""
-    document = _load(run_dir / "results.json")
+    document = _load(RunLayout(run_dir).report_results)
     config_env = document["env"]
     lines = ["| model | k | execution | program | sequence | program (semantic) |", "|---|---|---|---|---|---|"]
     benchmark = PAPER_BENCHMARK[config_env]

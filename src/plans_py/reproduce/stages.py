@@ -1,19 +1,8 @@
 """The stages of `plans reproduce`, each one `plans` command with a file it must leave behind.
 
 A stage is skipped when its output is complete; every command it runs is itself resumable and writes
-atomically, so an interrupted run re-run with the same config finishes the same way. Layout of RUN_DIR:
-
-    config.toml                      copy of the config the last run used (the stages read it)
-    stages.json                      per stage, the config values it depends on (see prepare_run_dir)
-    dataset/                         plans generate
-    models/seed_S/                   plans train            (one per seed)
-    specs/oracle_kK.h5               plans infer --oracle   (ground truth: the ceiling)
-    specs/seed_S_kK.h5               plans infer            (one per seed and k)
-    specs/seed_S_stepN_kK.h5         plans infer --step N   (one per kept checkpoint, [train] keep_checkpoints)
-    specs/oracle_noiseP_kK.h5        plans infer --oracle --noise P   (one per [infer] noise)
-    solutions/SPECS_FILTER.jsonl     plans solve            (one per specs file and filter)
-    results/SPECS_FILTER.json        plans evaluate
-    results.json, report.md, plots/  the report
+atomically, so an interrupted run re-run with the same config finishes the same way. The layout of
+RUN_DIR is plans_py.formats.run_layout's.
 """
 
 from __future__ import annotations
@@ -27,6 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from plans_py.files import write_json_atomic, write_text_atomic
+from plans_py.formats.run_layout import RunLayout
+from plans_py.formats.solutions import meta_path
 from plans_py.processes import run_child
 from plans_py.reproduce.config import ConfigError, ExperimentConfig
 
@@ -67,7 +58,7 @@ def plans_command(*args: str) -> tuple[str, ...]:
 
 def _solutions_complete(solutions: Path) -> bool:
     """`plans solve` adds the outcome counts to its meta file once every program is done."""
-    meta = solutions.with_name(solutions.name + ".meta.json")
+    meta = meta_path(solutions)
     if not solutions.exists() or not meta.exists():
         return False
     try:
@@ -126,19 +117,20 @@ def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -
     """Every stage of the run, in order. `generate_workers` only sets how many engine processes make a
     ViZDoom dataset (the same dataset for any number, so it is not part of the stage's settings); Karel
     generation stays the sequential, bit-exact stream."""
-    dataset = run_dir / "dataset"
+    layout = RunLayout(run_dir)
+    dataset = layout.dataset
     out: list[Stage] = []
-    generate = ["generate", GENERATE_COMMANDS[config.env], str(dataset), "--config", str(run_dir / "config.toml")]
+    generate = ["generate", GENERATE_COMMANDS[config.env], str(dataset), "--config", str(layout.config)]
     if config.env != "karel" and generate_workers > 1:
         generate += ["--workers", str(generate_workers)]
     generated = {"[experiment] env": config.env, **_table(config, "dataset")}
-    out.append(Stage("generate", dataset, plans_command(*generate), lambda: (dataset / "generation.json").exists(),
+    out.append(Stage("generate", dataset, plans_command(*generate), layout.dataset_done.exists,
                      generated))
     trained = {seed: {**generated, **_table(config, "train"), "[experiment] device": config.device, "seed": seed}
                for seed in config.seeds}
     for seed in config.seeds:
-        model = run_dir / "models" / f"seed_{seed}"
-        command = ["train", str(dataset), "--out", str(model), "--config", str(run_dir / "config.toml"),
+        model = layout.model(seed)
+        command = ["train", str(dataset), "--out", str(model), "--config", str(layout.config),
                    "--seed", str(seed), "--device", config.device]
         steps = int(config.train.get("steps", 0)) or None
         out.append(Stage(f"train seed {seed}", model, plans_command(*command), _train_complete(model, steps),
@@ -147,14 +139,14 @@ def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -
     for k in config.infer_k:
         common = ["--split", config.infer_split, "--k", str(k)]
         if config.oracle:
-            specs = run_dir / "specs" / f"oracle_k{k}.h5"
+            specs = layout.specs(f"oracle_k{k}")
             inferred[f"oracle_k{k}"] = {**generated, "[infer] split": config.infer_split, "k": k}
             out.append(Stage(f"infer oracle k={k}", specs,
                              plans_command("infer", str(dataset), "--oracle", *common, "--out", str(specs)),
                              specs.exists, inferred[f"oracle_k{k}"]))
         for seed in config.seeds:
-            specs = run_dir / "specs" / f"seed_{seed}_k{k}.h5"
-            model = run_dir / "models" / f"seed_{seed}"
+            specs = layout.specs(f"seed_{seed}_k{k}")
+            model = layout.model(seed)
             command = ["infer", str(dataset), str(model), *common, "--batch-size", str(config.infer_batch_size),
                        "--device", config.device, "--out", str(specs)]
             inferred[f"seed_{seed}_k{k}"] = {**trained[seed], "[infer] split": config.infer_split,
@@ -167,8 +159,8 @@ def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -
             name = checkpoint_specs_name(config, seed, step)
             if name == f"seed_{seed}_k{config.quality_k}":
                 continue  # the last checkpoint: the main run's specs
-            specs = run_dir / "specs" / f"{name}.h5"
-            command = ["infer", str(dataset), str(run_dir / "models" / f"seed_{seed}"), "--step", str(step), *common,
+            specs = layout.specs(name)
+            command = ["infer", str(dataset), str(layout.model(seed)), "--step", str(step), *common,
                        "--batch-size", str(config.infer_batch_size), "--device", config.device, "--out", str(specs)]
             inferred[name] = {**trained[seed], "[infer] split": config.infer_split,
                               "[infer] batch_size": config.infer_batch_size, "k": config.quality_k, "step": step}
@@ -176,15 +168,15 @@ def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -
                              inferred[name]))
     for p in config.noise:
         name = f"oracle_noise{p:g}_k{config.quality_k}"
-        specs = run_dir / "specs" / f"{name}.h5"
+        specs = layout.specs(name)
         command = ["infer", str(dataset), "--oracle", "--noise", str(p), "--seed", "0", *common, "--out", str(specs)]
         inferred[name] = {**generated, "[infer] split": config.infer_split, "k": config.quality_k, "noise": p}
         out.append(Stage(f"infer oracle noise {p:g}", specs, plans_command(*command), specs.exists, inferred[name]))
     # "auto" leaves the choice to `plans solve`: Rosette where installed, else Z3 (printed and recorded).
     backend = [] if config.backend == "auto" else ["--backend", config.backend]
     for run in _all_solve_runs(config):
-        specs = run_dir / "specs" / f"{run.specs_name}.h5"
-        solutions = run_dir / "solutions" / f"{run.name}.jsonl"
+        specs = layout.specs(run.specs_name)
+        solutions = layout.solutions(run.name)
         command = ["solve", str(specs), "--filter", run.filter, *backend, "--profile", config.profile,
                    "--workers", str(config.solve_workers), "--timeout", str(config.timeout), "--out", str(solutions)]
         # [solve] workers is left out: how many programs run at once does not change the programs.
@@ -192,7 +184,7 @@ def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -
                   "[solve] timeout": config.timeout, "filter": run.filter}
         out.append(Stage(f"solve {run.name}", solutions, plans_command(*command),
                          lambda s=solutions: _solutions_complete(s), solved))
-        results = run_dir / "results" / f"{run.name}.json"
+        results = layout.results(run.name)
         command = ["evaluate", str(dataset), str(solutions), "--split", config.infer_split, "--out", str(results)]
         out.append(Stage(f"evaluate {run.name}", results, plans_command(*command), results.exists, solved))
     return out
@@ -215,7 +207,6 @@ def _table(config: ExperimentConfig, table: str) -> dict[str, object]:
     return {f"[{table}] {key}": value for key, value in config.raw.get(table, {}).items()}
 
 
-SETTINGS_FILE = "stages.json"
 _UNSET = "(not set)"
 
 
@@ -225,13 +216,13 @@ def check_run_dir(config: ExperimentConfig, run_dir: Path, stage_list: list[Stag
     Keys of stages that have not completed may change (a config fixed after a stage failed keeps the
     stages already done); an interrupted stage's own command checks the state it resumes from.
     """
-    copy, recorded = run_dir / "config.toml", run_dir / SETTINGS_FILE
+    copy, recorded = RunLayout(run_dir).config, RunLayout(run_dir).settings
     if not recorded.exists():
         # A RUN_DIR from before per-stage records (or one never run): only the identical config is known safe.
         if copy.exists() and copy.read_text() != config.path.read_text():
             raise ConfigError(
                 f"{run_dir} was made with another config ({copy} differs from {config.path}) and has no "
-                f"{SETTINGS_FILE} to tell which stages it concerns; use a new --out directory, or delete the old one"
+                f"{recorded.name} to tell which stages it concerns; use a new --out directory, or delete the old one"
             )
         return
     try:
@@ -255,12 +246,13 @@ def prepare_run_dir(config: ExperimentConfig, run_dir: Path, stage_list: list[St
     """Create RUN_DIR with a copy of the config and each stage's settings, after check_run_dir."""
     check_run_dir(config, run_dir, stage_list)
     run_dir.mkdir(parents=True, exist_ok=True)
-    recorded = run_dir / SETTINGS_FILE
+    layout = RunLayout(run_dir)
+    recorded = layout.settings
     stored = json.loads(recorded.read_text())["stages"] if recorded.exists() else {}
     # Stages no longer in the config (a seed or k removed) keep their record, in case they come back.
     stored.update({stage.name: dict(stage.settings) for stage in stage_list})
     write_json_atomic(recorded, {"stages": stored})
-    write_text_atomic(run_dir / "config.toml", config.path.read_text())
+    write_text_atomic(layout.config, config.path.read_text())
 
 
 def run_stages(
