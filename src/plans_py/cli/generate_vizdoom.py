@@ -1,4 +1,5 @@
-"""`plans generate vizdoom` and `plans generate vizdoom-ifelse`: the ViZDoom datasets (benchmark.md 5.11)."""
+"""`plans generate vizdoom` and `plans generate vizdoom-ifelse`: the ViZDoom datasets (demo2program's
+`vizdoom_env/generator.py` and `generator_ifelse.py`; docs/vizdoom.md)."""
 
 from __future__ import annotations
 

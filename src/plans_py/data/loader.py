@@ -1,4 +1,5 @@
-"""From dataset records to padded training arrays, with the end-token fix (benchmark.md 3.5, Q1).
+"""From dataset records to padded training arrays, with the end-token fix (docs/datasets.md,
+"Training arrays").
 
 demo2program's loaders put the end token `<e>` at the program's padded width instead of each demo's
 own length, so shorter demos learn a spurious action 0 where they should stop. Here the action
