@@ -1,0 +1,57 @@
+"""What `plans generate karel`, `vizdoom` and `vizdoom-ifelse` share: the output argument, the size and
+seed options (a flag overrides the [dataset] table of --config), --workers, and the run itself (checks
+before anything is created, a progress bar, the closing line with size and time)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import click
+
+from plans_py.cli.common import Progress, dataset_table
+
+
+def dataset_options(defaults, seed_help: str, workers_help: str) -> Callable:
+    """The options every generate command takes; `defaults` (a dataset config) gives the shown defaults."""
+
+    def count(help_text: str, default: int):
+        return dict(type=click.IntRange(0), help=f"{help_text} [default: {default}].")
+
+    def decorate(command: Callable) -> Callable:
+        options = [
+            click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path)),
+            click.option("--config", "config_path", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+                         help="A TOML file whose [dataset] table sets the options below (flags override it)."),
+            click.option("--num-train", **count("Training programs", defaults.num_train)),
+            click.option("--num-test", **count("Test programs", defaults.num_test)),
+            click.option("--num-val", **count("Validation programs", defaults.num_val)),
+            click.option("--seed", type=int, help=f"{seed_help} [default: {defaults.seed}]."),
+            click.option("--workers", type=click.IntRange(1), default=1, show_default=True, help=workers_help),
+        ]
+        for option in reversed(options):
+            command = option(command)
+        return command
+
+    return decorate
+
+
+def run_generation(env: str, out_dir: Path, config_path: Path | None, flags: dict, generate: Callable,
+                   workers: int, note: str = "") -> None:
+    """Check the [dataset] values and OUT_DIR before `generate` creates anything (a bad value leaves no
+    output behind), run it under a progress bar and print what it wrote."""
+    from plans_py.data.dataset_config import dataset_config
+    from plans_py.guards import check_dataset_dir
+
+    config = dataset_config(dataset_table(config_path), env, flags)
+    check_dataset_dir(out_dir)
+    start = time.perf_counter()
+    bar = Progress(config.num_total, f"generate {env}")
+    try:
+        path = generate(out_dir, config, workers=workers, progress=bar)
+    finally:
+        bar.close()
+    elapsed = time.perf_counter() - start
+    size = sum(f.stat().st_size for f in out_dir.iterdir() if f.is_file())
+    click.echo(f"{path}: {config.num_total} programs, {size / 1e6:.1f} MB on disk, {elapsed:.1f} s{note}")
