@@ -17,9 +17,10 @@ from pathlib import Path
 
 import h5py
 
+from plans_py.formats.specs import FORMAT as SPECS_FORMAT
+
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 ZIP_SIGNATURE = b"PK\x03\x04"
-SPECS_FORMAT = "plans-specs/1"  # synth/specs.py FORMAT; repeated so that sniffing imports no solver code
 # Text files larger than this are not sniffed further (no output of ours is near it but data.hdf5,
 # which the HDF5 signature identifies first).
 MAX_SNIFF_BYTES = 256 << 20
