@@ -40,7 +40,7 @@ def main() -> None:
     print(f"compressed forms: {elapsed:.2f} s;  flat lists (the original's method): {flat_classes} classes, "
           f"{flat_elapsed:.2f} s")
     if vocab.name == "karel":
-        from plans_py.dsl.equivalence import karel_equivalent
+        from plans_py.evaluate.equivalence import karel_equivalent
 
         verdicts = Counter(karel_equivalent(programs[c[0]], programs[i]).verdict.value for c in shared for i in c[1:])
         print(f"semantic verdicts within the shared classes (first member vs each other): {dict(verdicts)}")

@@ -24,8 +24,8 @@ from collections import Counter
 
 from plans_py.data.dataset import Dataset
 from plans_py.dsl.ast import Block, If, IfElse, Not, Program, Repeat, While, negate
-from plans_py.dsl.equivalence import karel_equivalent
 from plans_py.dsl.syntax import parse, to_string
+from plans_py.evaluate.equivalence import karel_equivalent
 
 
 def swapped(block: Block) -> Block:

@@ -11,10 +11,10 @@ from hypothesis import strategies as st
 
 from plans_py.dsl.ast import Action, If, IfElse, Not, Percept, Program, Repeat, While
 from plans_py.dsl.canonical import program_equal
-from plans_py.dsl.equivalence import Verdict, bounded_outcome, karel_equivalent
 from plans_py.dsl.syntax import parse
 from plans_py.dsl.vocab import KAREL
 from plans_py.envs.karel import KarelState
+from plans_py.evaluate.equivalence import Verdict, bounded_outcome, karel_equivalent
 
 
 def karel(body: str) -> Program:

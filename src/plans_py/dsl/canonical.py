@@ -15,7 +15,7 @@ The original maps a program to a flat token list and compares lists with `==`:
 
 Its false positives (`IF c i( A B i)` equals `IF c i( A i) B`) and misses (swapped IFELSE branches, true
 loop identities) are kept on purpose: this is the published metric, not a semantic check (see
-`plans_py.dsl.equivalence` for that).
+`plans_py.evaluate.equivalence` for that).
 
 Nested WHILEs make the flat list huge (100**depth copies), so forms are kept compressed: a `Form`
 holds tokens and repetitions of sub-forms, with its flat length and two polynomial hashes of the flat

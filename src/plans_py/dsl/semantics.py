@@ -17,24 +17,20 @@ from __future__ import annotations
 import enum
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Protocol
 
 from plans_py.dsl.ast import Action, Block, Cond, If, IfElse, Not, Program, Repeat, Stmt, While
 from plans_py.dsl.vocab import Vocabulary
 
+# The world protocol and its exceptions live in dsl/world.py (importable by the environments without the
+# interpreter); they are re-exported here, where callers have always imported them from.
+from plans_py.dsl.world import Crash, TooLong, World
+
 MAX_FUNC_CALL = 100  # demo2program's call budget, both interpreters
 
-
-class Crash(RuntimeError):
-    """An action the environment refuses (Karel: move into a wall, pick from an empty cell, ...)."""
-
-
-class World(Protocol):
-    """The interpreter's view of an environment: do an action, read a perception (by index)."""
-
-    def act(self, action: int) -> None: ...
-
-    def sense(self, percept: int) -> bool: ...
+__all__ = [
+    "MAX_FUNC_CALL", "Budget", "CompiledProgram", "Crash", "Execution", "Status", "TooLong", "TraceWorld",
+    "World", "compile_program", "consistent", "execute", "replay",
+]
 
 
 class Budget(enum.Enum):
@@ -65,10 +61,6 @@ class Execution:
 class _Stop(Exception):
     def __init__(self, status: Status) -> None:
         self.status = status
-
-
-class TooLong(Exception):
-    """Raised by a world that refuses to go on (used to cut hopeless generation runs short)."""
 
 
 class _Context:

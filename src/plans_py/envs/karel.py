@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plans_py.dsl.semantics import Crash
 from plans_py.dsl.vocab import KAREL
+from plans_py.dsl.world import Crash
 
 NUM_CHANNELS = 16
 WALL_CHANNEL = 4

@@ -9,7 +9,7 @@ Per program (plans-original.md 2.6, benchmark.md 4.3-4.4, docs/evaluation.md):
 * program-correct: execution-correct and demo2program's canonical form equals the ground truth's;
 * sequence-correct: execution-correct and the token sequence equals the ground truth's;
 * semantic-correct: execution-correct and semantically equivalent to the ground truth
-  (`plans_py.dsl.equivalence`, Karel only).
+  (`plans_py.evaluate.equivalence`, Karel only).
 
 Every accuracy divides by the number of programs in the solutions file, failures included.
 """
@@ -25,10 +25,10 @@ from typing import Any
 from plans_py.data.dataset import Dataset, DatasetError, ProgramRecord
 from plans_py.dsl.ast import Program
 from plans_py.dsl.canonical import program_equal
-from plans_py.dsl.equivalence import DEFAULT_MAX_NODES, MAX_ACTIONS, karel_equivalent
 from plans_py.dsl.semantics import Budget, compile_program, consistent, execute
 from plans_py.dsl.syntax import ParseError, parse, to_tokens
 from plans_py.dsl.vocab import Vocabulary
+from plans_py.evaluate.equivalence import DEFAULT_MAX_NODES, MAX_ACTIONS, karel_equivalent
 from plans_py.evaluate.solutions import SETUP_KEYS, STATUSES, Solution, SolutionsFile
 
 # Every program ends in exactly one outcome; "correct" means execution-correct.

@@ -1,8 +1,9 @@
 """Semantic equivalence of Karel programs: the honest program-accuracy column (docs/evaluation.md).
 
 Two programs are *equivalent within N actions* iff, from every initial state the demo2program Karel
-generator can produce (benchmark.md 1.3), their runs under the evaluation interpreter
-(`Budget.EVALUATION`, `make_error=True`) have the same *bounded outcome*:
+generator can produce (demo2program `karel_env/generator.py`, `KarelStateGenerator.generate_single_state`;
+docs/datasets.md), their runs under the evaluation interpreter (`Budget.EVALUATION`, `make_error=True`)
+have the same *bounded outcome*:
 
 * a run that ends (ok, crash or call budget) after at most N actions: its status and action sequence;
 * a run that attempts an (N+1)-th action: "too long" and its first N actions.
@@ -35,20 +36,9 @@ from dataclasses import dataclass
 
 from plans_py.data.defaults import KarelDatasetConfig
 from plans_py.dsl.ast import Program
-from plans_py.dsl.semantics import Budget, CompiledProgram, Crash, Status, TooLong, compile_program, execute
+from plans_py.dsl.semantics import Budget, CompiledProgram, Status, TooLong, compile_program, execute
 from plans_py.dsl.vocab import KAREL
-from plans_py.envs.karel import (
-    FRONT,
-    MAX_MARKERS,
-    MOVE,
-    NORTH,
-    PICK_MARKER,
-    PUT_MARKER,
-    TURN_LEFT,
-    TURN_RIGHT,
-    KarelState,
-    KarelWorld,
-)
+from plans_py.envs.karel import NORTH, KarelState, KarelWorld
 
 _DEFAULTS = KarelDatasetConfig()
 MAX_ACTIONS = _DEFAULTS.max_demo_length - 1  # 19: the longest demonstration
@@ -104,63 +94,53 @@ class _Unknown(Exception):
         self.cell = cell
 
 
+class _KnownCells:
+    """One of `KarelWorld`'s cell sequences (walls or initial marker counts) read from the knowledge.
+
+    The world is a square of side 2 * radius + 1 with the agent's start in its centre, so the relative
+    cell of an index is (index // side - radius, index % side - radius); a cell the knowledge does not
+    fix raises `_Unknown`, which ends the run until the search has branched on it.
+    """
+
+    __slots__ = ("facts", "kind", "radius", "side")
+
+    def __init__(self, facts: dict[Cell, bool] | dict[Cell, int], kind: str, radius: int) -> None:
+        self.facts, self.kind, self.radius, self.side = facts, kind, radius, 2 * radius + 1
+
+    def __getitem__(self, index: int) -> bool | int:
+        cell = (index // self.side - self.radius, index % self.side - self.radius)
+        value = self.facts.get(cell)
+        if value is None:
+            raise _Unknown(self.kind, cell)
+        return value
+
+
 class _LazyWorld:
-    """Karel's semantics (envs/karel.py) over partial knowledge of the initial world."""
+    """Karel's own semantics (`KarelWorld`, make_error=True) over partial knowledge of the initial world,
+    cut off with `TooLong` at the (max_actions + 1)-th action.
+
+    The agent makes at most `max_actions` moves and senses one cell beyond where it stands, so a world of
+    radius max_actions + 1 around its start is never left: `KarelWorld`'s grid border is never reached and
+    every wall it reads is a fact of the knowledge.
+    """
 
     def __init__(self, knowledge: _Knowledge, max_actions: int) -> None:
-        self.knowledge = knowledge
-        self.row = self.col = 0
-        self.facing = knowledge.facing
-        self.delta: dict[Cell, int] = {}
+        radius = max_actions + 1
+        side = 2 * radius + 1
+        walls = _KnownCells(knowledge.walls, "wall", radius)
+        markers = _KnownCells(knowledge.markers, "marker", radius)
+        self.world = KarelWorld(side, side, walls, markers, radius, radius, knowledge.facing)  # type: ignore[arg-type]
         self.actions: list[int] = []
         self.max_actions = max_actions
-
-    def _wall(self, cell: Cell) -> bool:
-        wall = self.knowledge.walls.get(cell)
-        if wall is None:
-            raise _Unknown("wall", cell)
-        return wall
-
-    def _front(self, facing: int) -> Cell:
-        d_row, d_col = FRONT[facing % 4]
-        return self.row + d_row, self.col + d_col
-
-    def _count(self) -> int:
-        cell = (self.row, self.col)
-        initial = self.knowledge.markers.get(cell)
-        if initial is None:
-            raise _Unknown("marker", cell)
-        return initial + self.delta.get(cell, 0)
 
     def act(self, action: int) -> None:
         if len(self.actions) >= self.max_actions:
             raise TooLong
-        if action == MOVE:
-            cell = self._front(self.facing)
-            if self._wall(cell):
-                raise Crash("Failed to move.")
-            self.row, self.col = cell
-        elif action == TURN_LEFT:
-            self.facing = (self.facing - 1) % 4
-        elif action == TURN_RIGHT:
-            self.facing = (self.facing + 1) % 4
-        elif action in (PICK_MARKER, PUT_MARKER):
-            count = self._count()
-            if action == PICK_MARKER and count == 0:
-                raise Crash("No marker to pick up.")
-            if action == PUT_MARKER and count == MAX_MARKERS:
-                raise Crash("Cannot put more marker.")
-            cell = (self.row, self.col)
-            self.delta[cell] = self.delta.get(cell, 0) + (1 if action == PUT_MARKER else -1)
-        else:
-            raise Crash("Invalid action")
+        self.world.act(action)
         self.actions.append(action)
 
     def sense(self, percept: int) -> bool:
-        if percept < 3:
-            return not self._wall(self._front(self.facing + (0, -1, 1)[percept]))
-        present = self._count() > 0
-        return present if percept == 3 else not present
+        return self.world.sense(percept)
 
 
 @dataclass(frozen=True)
