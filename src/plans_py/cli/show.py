@@ -59,10 +59,10 @@ def show(dataset_dir: Path, program_id: str, demo_index: int, unseen: bool, out:
         from plans_py.envs.karel_render import demo_labels, render_strip, save_gif
 
         frames = [env.render_observation(state) for state in states]
-        labels = demo_labels(names)
-        describe = getattr(env, "perception_label", None)  # environments whose frames need their percepts spelled out
-        if describe is not None:
-            labels = [f"{label}\n{describe(vector)}" for label, vector in zip(labels, perceptions, strict=True)]
+        labels = []
+        for label, vector in zip(demo_labels(names), perceptions, strict=True):
+            shown = env.perception_label(vector)  # "" where the picture shows the perceptions (Karel)
+            labels.append(f"{label}\n{shown}" if shown else label)
         out.parent.mkdir(parents=True, exist_ok=True)
         if out.suffix.lower() == ".gif":
             save_gif(out, frames, labels)

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from PIL import Image
 
 from plans_py.dsl.vocab import KAREL, VIZDOOM, Vocabulary
-from plans_py.envs.protocol import Environment
+from plans_py.envs.protocol import Dynamics, Environment, Step, Trajectory
+
+# Each environment's modules are imported when first used, so that using one loads nothing of the other.
 
 
 @dataclass(frozen=True)
@@ -27,6 +30,15 @@ class KarelEnvironment:
 
         return render_text(from_tensor(observation))
 
+    def perception_label(self, vector: Sequence[bool]) -> str:
+        """Nothing: a Karel picture shows the walls and markers its perceptions are read from."""
+        return ""
+
+    def dynamics(self, make_error: bool = True) -> Dynamics:
+        from plans_py.envs.karel_dynamics import KarelDynamics
+
+        return KarelDynamics(make_error)
+
 
 @dataclass(frozen=True)
 class VizdoomEnvironment:
@@ -37,23 +49,27 @@ class VizdoomEnvironment:
     scale: int = 2  # rendered frames are enlarged so that the labels under them fit
 
     def render_observation(self, observation: np.ndarray) -> Image.Image:
-        frame = np.clip(np.asarray(observation), 0, 255).astype(np.uint8)
-        if frame.ndim != 3 or frame.shape[-1] != 3:
-            raise ValueError(f"a ViZDoom observation is an [H, W, 3] RGB frame, got shape {list(frame.shape)}")
-        image = Image.fromarray(frame, "RGB")
-        return image.resize((image.width * self.scale, image.height * self.scale), Image.NEAREST)
+        from plans_py.envs.vizdoom_dynamics import render_frame
+
+        return render_frame(observation, self.scale)
 
     def describe_observation(self, observation: np.ndarray) -> str:
         frame = np.asarray(observation)
         mean = ", ".join(f"{v:.0f}" for v in frame.reshape(-1, frame.shape[-1]).mean(axis=0))
         return f"{frame.shape[0]}x{frame.shape[1]} RGB frame (mean colour {mean}); use --out to see it"
 
-    def perception_label(self, vector) -> str:
-        """Which monsters are visible / in the crosshair, e.g. 'see D H R' and 'aim H'."""
+    def perception_label(self, vector: Sequence[bool]) -> str:
+        """Which monsters are visible / in the crosshair, e.g. 'see D H R' and 'aim H' (a frame does not
+        show the labels buffer they are read from)."""
         short = ("D", "H", "R")
         there = " ".join(s for s, v in zip(short, vector[:3], strict=True) if v) or "-"
         target = " ".join(s for s, v in zip(short, vector[3:], strict=True) if v) or "-"
         return f"see {there}\naim {target}"
+
+    def dynamics(self) -> Dynamics:
+        from plans_py.envs.vizdoom_dynamics import VizdoomDynamics
+
+        return VizdoomDynamics()
 
 
 ENVIRONMENTS: dict[str, Environment] = {"karel": KarelEnvironment(), "vizdoom": VizdoomEnvironment()}
@@ -66,4 +82,7 @@ def environment(name: str) -> Environment:
         raise ValueError(f"unknown environment {name!r}; expected one of: {', '.join(ENVIRONMENTS)}") from None
 
 
-__all__ = ["ENVIRONMENTS", "Environment", "KarelEnvironment", "VizdoomEnvironment", "environment"]
+__all__ = [
+    "ENVIRONMENTS", "Dynamics", "Environment", "KarelEnvironment", "Step", "Trajectory", "VizdoomEnvironment",
+    "environment",
+]
