@@ -4,12 +4,18 @@ Both read N demonstrations at once (B programs x k demos packed as N = B*k seque
 encoded and decoded independently, as in the paper) as float frames [N, T, H, W, C] with lengths [N]
 (number of states), and both give the same things:
 
-* `losses(...)`: the training loss (action loss + perception loss, perception summed over primitives
-  as in the original, spec/plans-original.md 1.4) and teacher-forced token accuracies;
+* `forward(frames, lengths, targets=None) -> (Logits, Losses | None)`, nanoGPT's shape, so that
+  `model(...)` is the training computation and torch.compile, forward hooks and
+  DistributedDataParallel see it: with `Targets` the teacher-forced logits and the training loss
+  (action loss + perception loss, perception summed over primitives as in PLANS'
+  `model/model_ours.py`) with teacher-forced token accuracies; without, the logits `decode` reads
+  (`plans`: those of greedy decoding);
+* `losses(...)`: the `Losses` of `forward` with targets (kept for callers of the older API);
 * `decode(...)`: a `Prediction` with greedy tokens and the confidence (softmax probability of the
   chosen class) of each, for the actions, the end token <e>, and every perception of every state.
 
-`plans` (paper appendix; plans-original.md 1.2-1.4), with the original's two bugs fixed:
+`plans` (paper appendix; PLANS' `model/model_ours.py`; docs/neural.md), with the original's two bugs
+fixed:
 per-frame CNN (3x3, stride 2, LeakyReLU(0.2) then batch norm) run on the valid frames only, so padded
 frames never enter the batch-norm statistics; a 512-unit LSTM encoder; an action decoder and a
 perception decoder, each a 512-unit LSTM with unscaled multiplicative Luong attention over the
@@ -53,6 +59,22 @@ class Losses:
     perception: torch.Tensor
     action_accuracy: torch.Tensor  # teacher-forced token accuracy over valid positions (<e> included)
     perception_accuracy: torch.Tensor
+
+
+@dataclass(frozen=True)
+class Targets:
+    """What the network is trained to output, as `loader.py` pads it (IGNORE outside the demo)."""
+
+    actions: torch.Tensor  # [N, T] long: action indices, then <e>, then IGNORE
+    perceptions: torch.Tensor  # [N, T, P] long in {0, 1}, IGNORE past the last state
+
+
+@dataclass(frozen=True)
+class Logits:
+    """Unnormalised scores; position t of `actions` is action t (the token after state t)."""
+
+    actions: torch.Tensor  # plans: [N, T, A + 1] (<e> last); aligned / paired: [N, T - 1, A], one per frame pair
+    perceptions: torch.Tensor  # [N, T, P, 2]: {false, true} per primitive and state
 
 
 @dataclass(frozen=True)
@@ -139,6 +161,16 @@ def action_loss(logits: torch.Tensor, targets: torch.Tensor) -> tuple[torch.Tens
     valid = targets != IGNORE
     accuracy = ((logits.argmax(-1) == targets) & valid).sum().float() / valid.sum().clamp(min=1)
     return loss, accuracy
+
+
+def _padded(steps: list[torch.Tensor], length: int) -> torch.Tensor:
+    """Per-step logits [N, ...] stacked to [N, length, ...], zeros for the steps a decoder did not run."""
+    stacked = torch.stack(steps, dim=1)
+    if stacked.shape[1] == length:
+        return stacked
+    out = stacked.new_zeros(stacked.shape[0], length, *stacked.shape[2:])
+    out[:, : stacked.shape[1]] = stacked
+    return out
 
 
 def softmax_choice(logits: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -244,10 +276,15 @@ class PlansModel(nn.Module):
             outputs.append(attention)
         return torch.stack(outputs, dim=1)
 
-    def losses(self, frames, lengths, action_targets, perception_targets) -> Losses:
+    def forward(
+        self, frames: torch.Tensor, lengths: torch.Tensor, targets: Targets | None = None
+    ) -> tuple[Logits, Losses | None]:
+        """Teacher-forced logits and the training losses with `targets`; the greedy decoder's logits without."""
+        if targets is None:
+            return self._greedy(frames, lengths)[1], None
         steps = int(lengths.max())
         memory, h, c = self.encode(frames, lengths)
-        action_targets, perception_targets = action_targets[:, :steps], perception_targets[:, :steps]
+        action_targets, perception_targets = targets.actions[:, :steps], targets.perceptions[:, :steps]
         n = frames.shape[0]
         previous_actions = action_targets[:, :-1].clamp(min=0)  # IGNORE only occurs after <e>: any value does
         action_inputs = torch.cat([previous_actions.new_full((n, 1), self.action_start), previous_actions], 1)
@@ -261,13 +298,23 @@ class PlansModel(nn.Module):
             self.perception_decoder, self.perception_gates(perception_table, perception_inputs), memory, lengths,
             h, c, steps,
         )
-        a_loss, a_acc = action_loss(self.action_out(action_hidden), action_targets)
+        a_logits = self.action_out(action_hidden)
+        a_loss, a_acc = action_loss(a_logits, action_targets)
         p_logits = self.perception_out(perception_hidden).unflatten(-1, (self.shapes.num_perceptions, 2))
         p_loss, p_acc = perception_loss(p_logits, perception_targets)
-        return Losses(a_loss + p_loss, a_loss, p_loss, a_acc, p_acc)
+        return Logits(a_logits, p_logits), Losses(a_loss + p_loss, a_loss, p_loss, a_acc, p_acc)
+
+    def losses(self, frames, lengths, action_targets, perception_targets) -> Losses:
+        losses = self(frames, lengths, Targets(action_targets, perception_targets))[1]
+        assert losses is not None
+        return losses
 
     @torch.no_grad()
     def decode(self, frames: torch.Tensor, lengths: torch.Tensor) -> Prediction:
+        return self._greedy(frames, lengths)[0]
+
+    def _greedy(self, frames: torch.Tensor, lengths: torch.Tensor) -> tuple[Prediction, Logits]:
+        """Greedy decoding, each decoder fed its own argmax; the logits of every step it ran (zeros after)."""
         n, max_len, p = frames.shape[0], self.shapes.max_len, self.shapes.num_perceptions
         memory, h, c = self.encode(frames, lengths)
         action_table, perception_table = self.gate_tables()
@@ -278,9 +325,11 @@ class PlansModel(nn.Module):
         decoder = self.action_decoder
         state, pack = decoder.start(memory, lengths, h, c)
         token = torch.full((n,), self.action_start, dtype=torch.long, device=device)
+        action_logits = []
         for t in range(max_len):
             state, attention = decoder.step(F.embedding(token, action_table), state, pack)
-            token, conf = softmax_choice(self.action_out(attention))
+            action_logits.append(self.action_out(attention))
+            token, conf = softmax_choice(action_logits[-1])
             actions[:, t], action_conf[:, t] = token, conf
             ended = torch.where((ended < 0) & (token == self.end_token), t, ended)
             if bool((ended >= 0).all()):
@@ -292,11 +341,15 @@ class PlansModel(nn.Module):
         decoder = self.perception_decoder
         state, pack = decoder.start(memory, lengths, h, c)
         values = torch.full((n, p), 2, dtype=torch.long, device=device)
+        perception_logits = []
         for t in range(states_needed):
             state, attention = decoder.step(self.perception_gates(perception_table, values), state, pack)
-            values, conf = softmax_choice(self.perception_out(attention).unflatten(-1, (p, 2)))
+            perception_logits.append(self.perception_out(attention).unflatten(-1, (p, 2)))
+            values, conf = softmax_choice(perception_logits[-1])
             perceptions[:, t], perception_conf[:, t] = values.bool(), conf
-        return Prediction(actions, action_conf, ended, perceptions, perception_conf)
+        prediction = Prediction(actions, action_conf, ended, perceptions, perception_conf)
+        logits = Logits(_padded(action_logits, max_len), _padded(perception_logits, max_len))
+        return prediction, logits
 
 
 # -- aligned ------------------------------------------------------------------------------------------
@@ -337,14 +390,26 @@ class AlignedModel(nn.Module):
         action_logits[in_pairs] = self.action_head(pairs)
         return steps, action_logits, perception_logits.unflatten(-1, (self.shapes.num_perceptions, 2))
 
-    def losses(self, frames, lengths, action_targets, perception_targets) -> Losses:
+    def forward(
+        self, frames: torch.Tensor, lengths: torch.Tensor, targets: Targets | None = None
+    ) -> tuple[Logits, Losses | None]:
+        """The logits (the same with or without targets: nothing is autoregressive) and, with `targets`,
+        the training losses."""
         steps, action_logits, perception_logits = self._logits(frames, lengths)
+        logits = Logits(action_logits, perception_logits)
+        if targets is None:
+            return logits, None
         # Only the real actions are learnt; <e> follows from the frame count.
-        targets = action_targets[:, : steps - 1]
-        targets = targets.masked_fill(targets == self.end_token, IGNORE)
-        a_loss, a_acc = action_loss(action_logits, targets)
-        p_loss, p_acc = perception_loss(perception_logits, perception_targets[:, :steps])
-        return Losses(a_loss + p_loss, a_loss, p_loss, a_acc, p_acc)
+        action_targets = targets.actions[:, : steps - 1]
+        action_targets = action_targets.masked_fill(action_targets == self.end_token, IGNORE)
+        a_loss, a_acc = action_loss(action_logits, action_targets)
+        p_loss, p_acc = perception_loss(perception_logits, targets.perceptions[:, :steps])
+        return logits, Losses(a_loss + p_loss, a_loss, p_loss, a_acc, p_acc)
+
+    def losses(self, frames, lengths, action_targets, perception_targets) -> Losses:
+        losses = self(frames, lengths, Targets(action_targets, perception_targets))[1]
+        assert losses is not None
+        return losses
 
     @torch.no_grad()
     def decode(self, frames: torch.Tensor, lengths: torch.Tensor) -> Prediction:

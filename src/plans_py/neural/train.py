@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch import nn
 
 from plans_py.config_values import (
     ConfigValueError,
@@ -46,10 +47,10 @@ from plans_py.neural.checkpoint import (
     save_checkpoint,
 )
 from plans_py.neural.checkpoint import load_checkpoint as read_checkpoint
-from plans_py.neural.data import SplitArrays, load_split
+from plans_py.neural.data import Shapes, SplitArrays, load_split
 from plans_py.neural.keep import keep_steps as fraction_steps
 from plans_py.neural.metrics import exact_demos, token_accuracies
-from plans_py.neural.model import ARCHITECTURES, build_model
+from plans_py.neural.model import ARCHITECTURES, Losses, Targets, build_model
 from plans_py.provenance import provenance
 
 METRIC_FIELDS = (
@@ -67,7 +68,7 @@ class TrainConfigError(ValueError):
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Training settings; defaults are the paper's Karel settings (spec/plans-original.md 1.5)."""
+    """Training settings; defaults are the paper's Karel settings (PLANS' `trainer.py` and `train.sh`)."""
 
     arch: str = "plans"
     steps: int = 10000
@@ -235,6 +236,119 @@ def _trim_metrics(path: Path, step: int) -> None:
     write_text_atomic(path, "\n".join(lines) + "\n")
 
 
+def _resume_state(run_dir: Path, config: TrainConfig) -> dict | None:
+    """The checkpoint to resume from (None for a new run), refused if it was trained with other settings."""
+    if not (run_dir / "checkpoint.pt").exists():
+        return None
+    state = read_checkpoint(run_dir)
+    saved = TrainConfig(**state["config"])
+    # steps (to train further), device and the kept copies may change on resume; anything else
+    # would silently mix runs.
+    for field in dataclasses.fields(TrainConfig):
+        if field.name in ("steps", "device", "keep_checkpoints"):
+            continue
+        if getattr(saved, field.name) != getattr(config, field.name):
+            raise CheckpointError(
+                f"{run_dir / 'checkpoint.pt'}: the run was started with {field.name}="
+                f"{getattr(saved, field.name)!r}, not {getattr(config, field.name)!r}; use another --out"
+            )
+    return state
+
+
+def _build(
+    config: TrainConfig, shapes: Shapes, device: torch.device, run_dir: Path, state: dict | None,
+    log: Callable[[str], None],
+) -> tuple[nn.Module, torch.optim.Optimizer, int]:
+    """The model and its optimizer, fresh from the seed or restored from `state`, and the step they are at."""
+    torch.manual_seed(config.seed)
+    model = build_model(config.arch, shapes).to(device)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    if state is None:
+        return model, optimizer, 0
+    check_compatible(run_dir / "checkpoint.pt", state, shapes, config.arch)
+    restore(run_dir / "checkpoint.pt", model, state["model"])
+    restore(run_dir / "checkpoint.pt", optimizer, state["optimizer"])
+    step = int(state["step"])
+    log(f"resuming {run_dir} at step {step}")
+    return model, optimizer, step
+
+
+def training_batch(
+    config: TrainConfig, split: SplitArrays, step: int, device: torch.device
+) -> tuple[torch.Tensor, torch.Tensor, Targets]:
+    """The (augmented) batch of 0-based step `step`: frames, lengths and targets, fixed by (seed, step)."""
+    rng = batch_rng(config.seed, step)
+    rows = batch_rows(rng, len(split), config.batch_size)
+    frames, lengths, actions, percepts = to_device(split, rows, device)
+    frames, actions, percepts = augment(config.augment, rng, frames, actions, percepts)
+    return frames, lengths, Targets(actions, percepts)
+
+
+def training_step(
+    model: nn.Module, optimizer: torch.optim.Optimizer, config: TrainConfig, split: SplitArrays, step: int,
+    device: torch.device,
+) -> Losses:
+    """One optimiser step on step `step`'s batch through `model(...)` (so hooks, DDP and torch.compile see
+    it); returns the losses of the batch before the update."""
+    frames, lengths, targets = training_batch(config, split, step, device)
+    for group in optimizer.param_groups:
+        group["lr"] = lr_at(config, step)
+    with autocast(device):
+        _, losses = model(frames, lengths, targets)
+    optimizer.zero_grad(set_to_none=True)
+    losses.total.backward()
+    torch.nn.utils.clip_grad_norm_(model.parameters(), config.clip_norm)
+    optimizer.step()
+    return losses
+
+
+class _Window:
+    """Training losses summed since the last metrics row, and when that row was written."""
+
+    FIELDS = ("loss", "action_loss", "perception_loss", "action_acc", "perception_acc")
+
+    def __init__(self) -> None:
+        self.sums = dict.fromkeys(self.FIELDS, 0.0)
+        self.count = 0
+        self.started = time.perf_counter()
+
+    def add(self, losses: Losses) -> None:
+        values = (losses.total, losses.action, losses.perception, losses.action_accuracy, losses.perception_accuracy)
+        for key, value in zip(self.FIELDS, values, strict=True):
+            self.sums[key] += float(value.detach())
+        self.count += 1
+
+    def row(self, step: int, demos_per_step: int) -> dict:
+        seconds = time.perf_counter() - self.started
+        row: dict = {"step": step, **{key: f"{value / self.count:.6f}" for key, value in self.sums.items()}}
+        row["demos_per_s"] = f"{self.count * demos_per_step / seconds:.1f}"
+        return row
+
+
+def _checkpoint_state(
+    config: TrainConfig, shapes: Shapes, step: int, model: nn.Module, optimizer: torch.optim.Optimizer,
+    dataset: str, identity: str, elapsed_s: float,
+) -> dict:
+    return {
+        "arch": config.arch, "shapes": shapes.to_dict(), "config": dataclasses.asdict(config), "step": step,
+        "model": model.state_dict(), "optimizer": optimizer.state_dict(),
+        # The path the run was started with stays recorded; the identity is what resumes check.
+        "dataset": dataset, "dataset_identity": identity,
+        "elapsed_s": elapsed_s,
+    }
+
+
+def _open_metrics(path: Path, step: int):
+    """The metrics CSV opened for appending after `step` (later rows of an earlier run cut), and its writer."""
+    _trim_metrics(path, step)
+    new_file = not path.exists()
+    handle = path.open("a", newline="")
+    writer = csv.DictWriter(handle, fieldnames=METRIC_FIELDS)
+    if new_file:
+        writer.writeheader()
+    return handle, writer
+
+
 def train(
     dataset_dir: Path, run_dir: Path, config: TrainConfig,
     progress: Callable[[int, int, dict], None] | None = None, log: Callable[[str], None] = lambda _: None,
@@ -242,21 +356,7 @@ def train(
     """Train (or resume training) into `run_dir`; returns the last metrics row."""
     run_dir = Path(run_dir)
     device = resolve_device(config.device)
-    config_path = run_dir / CONFIG
-    state = None
-    if (run_dir / "checkpoint.pt").exists():
-        state = read_checkpoint(run_dir)
-        saved = TrainConfig(**state["config"])
-        # steps (to train further), device and the kept copies may change on resume; anything else
-        # would silently mix runs.
-        for field in dataclasses.fields(TrainConfig):
-            if field.name in ("steps", "device", "keep_checkpoints"):
-                continue
-            if getattr(saved, field.name) != getattr(config, field.name):
-                raise CheckpointError(
-                    f"{run_dir / 'checkpoint.pt'}: the run was started with {field.name}="
-                    f"{getattr(saved, field.name)!r}, not {getattr(config, field.name)!r}; use another --out"
-                )
+    state = _resume_state(run_dir, config)
     identity = dataset_identity(dataset_dir)
     recorded_dataset = str(dataset_dir)
     if state is not None:
@@ -268,85 +368,44 @@ def train(
         check_augmentation(config.augment, shapes.env)
     except ValueError as error:
         raise TrainConfigError(str(error)) from None
-    torch.manual_seed(config.seed)
-    model = build_model(config.arch, shapes).to(device)
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
-    step = 0
-    if state is not None:
-        check_compatible(run_dir / "checkpoint.pt", state, shapes, config.arch)
-        restore(run_dir / "checkpoint.pt", model, state["model"])
-        restore(run_dir / "checkpoint.pt", optimizer, state["optimizer"])
-        step = int(state["step"])
-        log(f"resuming {run_dir} at step {step}")
+    model, optimizer, step = _build(config, shapes, device, run_dir, state, log)
     run_dir.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(config_path, {
+    write_json_atomic(run_dir / CONFIG, {
         "config": dataclasses.asdict(config), "shapes": shapes.to_dict(),
         "provenance": provenance("plans train", dataset=recorded_dataset, dataset_identity=identity),
     })
-    metrics_path = run_dir / METRICS
-    _trim_metrics(metrics_path, step)
-    new_file = not metrics_path.exists()
-    metrics_file = metrics_path.open("a", newline="")
-    writer = csv.DictWriter(metrics_file, fieldnames=METRIC_FIELDS)
-    if new_file:
-        writer.writeheader()
+    metrics_file, writer = _open_metrics(run_dir / METRICS, step)
     elapsed_before = float(state.get("elapsed_s", 0.0)) if state else 0.0
     started = time.perf_counter()
-
     keep = set(keep_steps(config))
 
     def checkpoint() -> None:
-        state = {
-            "arch": config.arch, "shapes": shapes.to_dict(), "config": dataclasses.asdict(config), "step": step,
-            "model": model.state_dict(), "optimizer": optimizer.state_dict(),
-            # The path the run was started with stays recorded; the identity is what resumes check.
-            "dataset": recorded_dataset, "dataset_identity": identity,
-            "elapsed_s": elapsed_before + time.perf_counter() - started,
-        }
+        saved = _checkpoint_state(config, shapes, step, model, optimizer, recorded_dataset, identity,
+                                  elapsed_before + time.perf_counter() - started)
         # The copy first: a crash between the two writes resumes from an earlier step and redoes this one
         # with the same batches, rewriting the same copy.
         if step in keep:
-            save_checkpoint(run_dir, state, kept_path(run_dir, step))
-        save_checkpoint(run_dir, state)
+            save_checkpoint(run_dir, saved, kept_path(run_dir, step))
+        save_checkpoint(run_dir, saved)
 
     model.train()
-    sums = {"loss": 0.0, "action_loss": 0.0, "perception_loss": 0.0, "action_acc": 0.0, "perception_acc": 0.0}
-    count, window_start, last_row = 0, time.perf_counter(), {}
+    window, last_row = _Window(), {}
     if progress is not None:
         progress(step, config.steps, {})
     try:
         while step < config.steps:
-            rng = batch_rng(config.seed, step)
-            rows = batch_rows(rng, len(train_split), config.batch_size)
-            frames, lengths, actions, percepts = to_device(train_split, rows, device)
-            frames, actions, percepts = augment(config.augment, rng, frames, actions, percepts)
-            for group in optimizer.param_groups:
-                group["lr"] = lr_at(config, step)
-            with autocast(device):
-                losses = model.losses(frames, lengths, actions, percepts)
-            optimizer.zero_grad(set_to_none=True)
-            losses.total.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), config.clip_norm)
-            optimizer.step()
+            window.add(training_step(model, optimizer, config, train_split, step, device))
             step += 1
-            for key, value in (("loss", losses.total), ("action_loss", losses.action),
-                               ("perception_loss", losses.perception), ("action_acc", losses.action_accuracy),
-                               ("perception_acc", losses.perception_accuracy)):
-                sums[key] += float(value.detach())
-            count += 1
             last = step == config.steps
             if step % config.log_every == 0 or last:
-                seconds = time.perf_counter() - window_start
-                row: dict = {"step": step, **{key: f"{value / count:.6f}" for key, value in sums.items()}}
-                row["demos_per_s"] = f"{count * config.batch_size * config.k / seconds:.1f}"
+                row = window.row(step, config.batch_size * config.k)
                 if step % config.eval_every == 0 or last:
                     row.update({key: f"{value:.6f}" for key, value in evaluate(model, val_split, device).items()})
                 row["elapsed_s"] = f"{elapsed_before + time.perf_counter() - started:.1f}"
                 writer.writerow(row)
                 metrics_file.flush()
                 last_row = row
-                sums = dict.fromkeys(sums, 0.0)
-                count, window_start = 0, time.perf_counter()
+                window = _Window()
             if step % config.checkpoint_every == 0 or last or step in keep:
                 checkpoint()
             if progress is not None:
