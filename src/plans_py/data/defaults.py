@@ -1,4 +1,4 @@
-"""Dataset defaults of demo2program's Karel generator (benchmark.md 2.5), in one place."""
+"""Dataset defaults of demo2program's Karel generator (`karel_env/generator.py`), in one place."""
 
 from __future__ import annotations
 
@@ -41,14 +41,14 @@ class KarelDatasetConfig:
             raise ValueError("need 1 <= min_demo_length <= max_demo_length")
 
 
-SPLIT_SHUFFLE_SEED = 123  # dataset_karel.py's module-level RandomState(123) (benchmark.md 3.4, Q10)
+SPLIT_SHUFFLE_SEED = 123  # demo2program karel_env/dataset_karel.py's module-level RandomState(123)
 SPLITS = ("train", "test", "val")
 
 
 @dataclass(frozen=True)
 class VizdoomDatasetConfig:
     """The arguments of demo2program's vizdoom_env/generator.py (variant 'main') and
-    generator_ifelse.py (variant 'ifelse'), with their defaults (benchmark.md 5.11)."""
+    generator_ifelse.py (variant 'ifelse'), with their defaults (in their argparse)."""
 
     variant: str = "main"  # 'main' or 'ifelse'
     num_train: int = 10000

@@ -1,4 +1,4 @@
-"""The demo2program Karel dataset generator, reproduced bit-exactly from a seed (benchmark.md 2.5).
+"""The demo2program Karel dataset generator, reproduced bit-exactly from a seed (`karel_env/generator.py`).
 
 Three independent `RandomState(seed)` streams, consumed in the original order:
 

@@ -1,6 +1,7 @@
 """demo2program's random Karel program sampler (`dsl_prob.py` `random_tokens`), bit-exact.
 
-Top-down expansion of the grammar of benchmark.md 2.2-2.3 from `prog`, depth first, left to right.
+Top-down expansion of the grammar of demo2program's `karel_env/dsl/dsl_prob.py`
+(`random_tokens`) from `prog`, depth first, left to right.
 Every non-terminal expansion draws one `choice` (single-alternative ones too); every `INT` draws
 `randint(0, 20)`. A `stmt` deeper than `max_depth` (or nested deeper than `max_nesting`) becomes an
 `action`. Children get depth + 1; `while`, `repeat`, `if` and `ifelse` children also nesting + 1.

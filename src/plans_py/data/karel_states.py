@@ -1,4 +1,5 @@
-"""demo2program's random Karel initial state (`generate_single_state`, benchmark.md 1.3), bit-exact.
+"""demo2program's random Karel initial state (`karel_env/generator.py`
+`generate_single_state`), bit-exact.
 
 Draw order, all from one `RandomState`:
 

@@ -1,4 +1,4 @@
-"""demo2program's ViZDoom generator loop (benchmark.md 5.11) on one engine.
+"""demo2program's ViZDoom generator loop (`vizdoom_env/generator.py`) on one engine.
 
 Per attempt: draw 50 initial states (40 seen + 10 unseen) from the state stream; build the program
 one top-level statement at a time on the 40 seen worlds, executing each finished statement on all of

@@ -1,4 +1,5 @@
-"""The execution-guided ViZDoom program sampler (benchmark.md 5.10), one top-level statement at a time.
+"""The execution-guided ViZDoom program sampler (demo2program
+`vizdoom_env/dsl/random_code_generator.py`), one top-level statement at a time.
 
 The grammar is tiny: a program is 1-2 top-level statements (if-else variant: exactly one IFELSE);
 a statement is 1-3 actions, IF / IFELSE / WHILE / REPEAT over a body of 1-2 actions (if-else

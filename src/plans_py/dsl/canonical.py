@@ -1,4 +1,5 @@
-"""demo2program's canonical form for program accuracy, reproduced exactly (benchmark.md 4.3, Q5).
+"""demo2program's canonical form for program accuracy, reproduced exactly (demo2program
+`karel_env/dsl/dsl_enum_program.py`, `exact_program_compare_karel`; docs/evaluation.md).
 
 The original maps a program to a flat token list and compares lists with `==`:
 

@@ -1,7 +1,8 @@
 """What a program does: run it in an environment, or replay it against a recorded perception trace.
 
 The interpreter talks to a `World` (act, sense) and knows nothing else about the environment. Two
-call budgets exist because demo2program used two interpreters (benchmark.md 2.4, Q4):
+call budgets exist because demo2program used two interpreters (demo2program
+`karel_env/dsl/dsl_prob.py` and `karel_env/dsl/dsl_parse.py`):
 
 * `Budget.GENERATION` - the PLY interpreter of `dsl_prob.py` that produced the datasets: every
   `stmt`, `stmt_stmt`, `while`, `repeat`, `if` and `ifelse` node checks "counter > 100" on entry and

@@ -1,6 +1,7 @@
 """The demo2program token syntax: text or token ids <-> `Program`.
 
-`parse` is a recursive-descent parser of the grammar of benchmark.md 2.2 (the vocabulary supplies the
+`parse` is a recursive-descent parser of the grammar in the docstrings of demo2program's
+`karel_env/dsl/dsl_prob.py` `p_*` functions (the vocabulary supplies the
 actions, perceptions and repeat counts); `to_tokens` / `to_string` print a program back, so that
 `to_string(parse(s)) == s` for every well-formed, single-spaced program string.
 """

@@ -3,7 +3,8 @@
 A `Vocabulary` is data: the parser, the printer, the interpreters and the solvers read everything
 environment-specific from it, so the same code serves Karel and ViZDoom.
 
-Two index orders coexist and must not be confused (benchmark.md 2.1, Q3):
+Two index orders coexist and must not be confused (demo2program `karel_env/dsl/dsl_prob.py`
+`tokens` and `karel_env/karel.py`):
 
 * program token indices (`tokens`), used for stored programs (`program` field) and sequence accuracy;
 * action indices (`actions`), the order in which actions are stored in `a_h` and emitted by the
@@ -30,10 +31,10 @@ class Vocabulary:
     perceptions: tuple[tuple[str, ...], ...]
     repeat_counts: tuple[int, ...]
     # demo2program's evaluation-time interpreter checks the call budget on entry to an action for
-    # Karel; the ViZDoom one lacks the `return` after that check (benchmark.md 5.9), so actions
-    # there never fail on budget.
+    # Karel; the ViZDoom one lacks the `return` after that check (demo2program
+    # `vizdoom_env/dsl/dsl_parse.py`), so actions there never fail on budget.
     action_checks_budget: bool = True
-    # demo2program's canonical form unrolls WHILE this many times (benchmark.md 4.3).
+    # demo2program's canonical form unrolls WHILE this many times (`karel_env/dsl/dsl_enum_program.py`).
     canonical_while_unroll: int = 100
 
     def __post_init__(self) -> None:
@@ -87,7 +88,8 @@ def _numbered(prefix: str, values: range) -> tuple[str, ...]:
     return tuple(f"{prefix}{value}" for value in values)
 
 
-# benchmark.md 2.1: the 50 Karel tokens in lexer declaration order, INT expanded to R=0 ... R=19.
+# demo2program `karel_env/dsl/dsl_prob.py` `tokens`:
+# the 50 Karel tokens in lexer declaration order, INT expanded to R=0 ... R=19.
 KAREL = Vocabulary(
     name="karel",
     tokens=(
@@ -98,9 +100,9 @@ KAREL = Vocabulary(
         "frontIsClear", "leftIsClear", "rightIsClear", "markersPresent", "noMarkersPresent",
         "not", "w(", "w)", "WHILE",
     ),
-    # karel.py order, as stored in a_h (benchmark.md 1.4).
+    # karel.py order, as stored in a_h (`karel_env/karel.py`).
     actions=("move", "turnLeft", "turnRight", "pickMarker", "putMarker"),
-    # per-vector order (benchmark.md 1.5).
+    # per-vector order (`karel_env/karel.py`).
     perceptions=(
         ("frontIsClear",), ("leftIsClear",), ("rightIsClear",),
         ("markersPresent",), ("noMarkersPresent",),
@@ -108,7 +110,7 @@ KAREL = Vocabulary(
     repeat_counts=tuple(range(20)),
 )
 
-# benchmark.md 5.9: the 42 ViZDoom tokens for perception_type 'simple'.
+# demo2program `vizdoom_env/dsl/vocab.py`: the 42 ViZDoom tokens for perception_type 'simple'.
 VIZDOOM = Vocabulary(
     name="vizdoom",
     tokens=(

@@ -1,4 +1,4 @@
-"""The Karel grid world of demo2program (benchmark.md 1.1-1.7), exactly.
+"""The Karel grid world of demo2program (`karel_env/karel.py`), exactly.
 
 One implementation of the semantics: `KarelWorld`, a small mutable world the interpreter drives.
 `KarelState` is its frozen snapshot, `transition` and `perceive` are pure functions built on it, and
@@ -30,7 +30,7 @@ MOVE, TURN_LEFT, TURN_RIGHT, PICK_MARKER, PUT_MARKER = range(5)
 assert KAREL.actions == ("move", "turnLeft", "turnRight", "pickMarker", "putMarker")
 
 NORTH, EAST, SOUTH, WEST = range(4)
-# (d_row, d_col) of the cell in front, by facing (benchmark.md 1.2); left is facing-1, right facing+1.
+# (d_row, d_col) of the cell in front, by facing (`karel.py` `get_neighbor`); left is facing-1, right facing+1.
 FRONT = ((-1, 0), (0, 1), (1, 0), (0, -1))
 
 
@@ -71,7 +71,7 @@ class KarelState:
 
 
 def from_tensor(grid: np.ndarray) -> KarelState:
-    """Read a state tensor back, checking the invariants of benchmark.md 1.1."""
+    """Read a state tensor back, checking the invariants of `karel.py`'s state tensor."""
     grid = np.asarray(grid).astype(bool)
     if grid.ndim != 3 or grid.shape[2] != NUM_CHANNELS:
         raise ValueError(f"a Karel state has shape [H, W, {NUM_CHANNELS}], got {list(grid.shape)}")
@@ -96,7 +96,8 @@ def from_tensor(grid: np.ndarray) -> KarelState:
 
 class KarelWorld:
     """Mutable Karel world for the interpreter. `make_error=False` is demo2program's 'no_error' mode:
-    bumping into a wall turns the agent around, impossible pick/put do nothing (benchmark.md 1.4).
+    bumping into a wall turns the agent around, impossible pick/put do nothing (`karel.py`
+    `state_transition`).
 
     `walls` and `markers` may be any sequences indexed by cell (the generator passes lazy ones that
     decode random numbers only for the cells a program looks at); marker changes go to `changed`.

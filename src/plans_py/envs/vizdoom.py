@@ -1,18 +1,19 @@
-"""The ViZDoom environment of demo2program (benchmark.md 5), on the stock `vizdoom` engine from PyPI.
+"""The ViZDoom environment of demo2program (`vizdoom_env/vizdoom_env.py`), on the stock `vizdoom` engine from PyPI.
 
 * The room and its spawn scripts are ours (`vizdoom_map`); an episode is set up exactly as in the
   original: `new_episode()`, the `puke` commands for player, demons, revenants, hell knights and ammo
-  in that order, one NONE tic, then the first frame (benchmark.md 5.5). Stored positions are the
+  in that order, one NONE tic, then the first frame (`vizdoom_env.py`). Stored positions are the
   requested ones; the engine decides which spawns fail.
 * An action holds its button for some tics, then nothing for some tics, and captures the frame after
-  the hold (ATTACK) or after the idle period (everything else) (benchmark.md 5.6).
+  the hold (ATTACK) or after the idle period (everything else) (`vizdoom_env.py` `state_transition`).
 * Frames: the 160x120 RGB screen with its status bar, downsized to 80x80 by area averaging (like
-  OpenCV's INTER_AREA), stored as uint8 (benchmark.md 5.7).
-* Perceptions: the six 'simple' ones, from the labels buffer of the captured frame (benchmark.md 5.8).
+  OpenCV's INTER_AREA), stored as uint8 (`vizdoom_env.py`).
+* Perceptions: the six 'simple' ones, from the labels buffer of the captured frame
+  (`vizdoom_env.py` `get_perception_vector_simple`).
 * Determinism: the stock engine draws random numbers (blood, animations) that the demo2program fork
   replaced by constants. Seeding the engine with the same constant before every episode makes the
   same initial state and actions give bit-identical frames, in one process and across processes
-  (benchmark.md 5.1, E2); frames are not those of the published dataset.
+  (docs/vizdoom.md); frames are not those of the published dataset.
 
 The engine is imported lazily: everything but `DoomWorld` works without it.
 """
@@ -31,13 +32,13 @@ from plans_py.dsl.vocab import VIZDOOM
 from plans_py.envs.vizdoom_map import MAX_PER_CLASS, PLAYER_SCRIPT, SPAWN_SCRIPTS, map_path
 from plans_py.processes import child_pids, kill_when_gone
 
-# -- the room and the initial-state sampler (benchmark.md 5.5) ----------------------------------------
+# -- the room and the initial-state sampler (`vizdoom_env.py`) ----------------------------------------
 
 X_RANGE = (-480, 64)  # randint bounds, upper exclusive
 Y_RANGE = (64, 480)
 COUNT_RANGE = (4, 6)  # randint(4, 6): 4 or 5 objects per class
 POSITION_KEYS = ("player_pos", "demon_pos", "hellknight_pos", "revenant_pos", "ammo_pos")
-MONSTERS = ("Demon", "HellKnight", "Revenant")  # perception order (benchmark.md 5.8)
+MONSTERS = ("Demon", "HellKnight", "Revenant")  # perception order (`vizdoom_env.py` `get_perception_vector_simple`)
 SPAWNED_CLASSES = ("Demon", "HellKnight", "Revenant", "MyAmmo")  # requested: init groups 1..4
 ENGINE_SEED = 0  # set before every episode: see the module docstring
 
@@ -62,7 +63,7 @@ class DoomInit:
         return ((self.player,), self.demons, self.hellknights, self.revenants, self.ammo)
 
     def console_commands(self) -> list[str]:
-        """The original's `puke` commands, in the original's order (benchmark.md 5.5)."""
+        """The original's `puke` commands, in the original's order (`vizdoom_env.py`)."""
         commands = [f"puke {PLAYER_SCRIPT} {self.player[0]} {self.player[1]}"]
         for actor, positions in (("Demon", self.demons), ("Revenant", self.revenants),
                                  ("HellKnight", self.hellknights), ("MyAmmo", self.ammo)):
@@ -93,7 +94,7 @@ class DoomInit:
 def sample_init(rng: np.random.RandomState) -> DoomInit:
     """`DoomStateGenerator.generate_initial_state`: player, then counts (ammo, demon, hellknight,
     revenant), then revenant, hell-knight, demon and ammo positions, each redrawn only if it equals
-    an already used position exactly (benchmark.md 5.5)."""
+    an already used position exactly (`vizdoom_env.py`)."""
 
     def position() -> tuple[int, int]:
         return int(rng.randint(*X_RANGE)), int(rng.randint(*Y_RANGE))
@@ -114,7 +115,7 @@ def sample_init(rng: np.random.RandomState) -> DoomInit:
     return DoomInit(player, placed["demon"], placed["hellknight"], placed["revenant"], placed["ammo"])
 
 
-# -- actions and their timing (benchmark.md 5.4, 5.6) -------------------------------------------------
+# -- actions and their timing (`vizdoom_env/asset/default.cfg`, `vizdoom_env.py`) ------------------------
 
 ENGINE_EXECUTABLE = "vizdoom"  # the engine binary the vizdoom package starts for each DoomGame
 BUTTONS = (
@@ -149,7 +150,7 @@ def action_timing(action: str, selected_weapon: int) -> Timing:
     return TIMINGS[action]
 
 
-# -- frames and perceptions (benchmark.md 5.7, 5.8) -----------------------------------------------------
+# -- frames and perceptions (`vizdoom_env.py`) -----------------------------------------------------
 
 SCREEN_HEIGHT, SCREEN_WIDTH = 120, 160
 FRAME_SIZE = 80
@@ -189,7 +190,8 @@ class Label:
 
 
 def perceive(labels: Sequence[Label]) -> tuple[bool, ...]:
-    """[ISTHERE Demon, HellKnight, Revenant, INTARGET Demon, HellKnight, Revenant] (benchmark.md 5.8).
+    """[ISTHERE Demon, HellKnight, Revenant, INTARGET Demon, HellKnight, Revenant]
+    (`vizdoom_env.py` `get_perception_vector_simple`).
 
     A killed monster's label is `Dead<Name>`, so it counts for neither.
     """
@@ -247,7 +249,7 @@ def engine_problem() -> str | None:
 
 
 class DoomGame:
-    """One headless engine instance with the benchmark's configuration (benchmark.md 5.4).
+    """One headless engine instance with the benchmark's configuration (`vizdoom_env/asset/default.cfg`).
 
     `reset(init)` starts an episode and returns the first observation; `step(action)` does one DSL
     action (an index into VIZDOOM.actions) and returns the captured observation, or None when
@@ -260,7 +262,7 @@ class DoomGame:
         game = vzd.DoomGame()
         game.set_doom_scenario_path(str(map_path()))
         # The bundled Freedoom IWAD, named explicitly: a stray doom2.wad in the working directory
-        # would otherwise be picked (benchmark.md 5.2).
+        # would otherwise be picked (ViZDoom 1.3.2 then crashes in `init()`).
         game.set_doom_game_path(os.path.join(os.path.dirname(vzd.__file__), "freedoom2.wad"))
         game.set_doom_map("map01")
         # The engine writes its ini file; keep it out of the user's working directory.

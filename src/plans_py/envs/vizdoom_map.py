@@ -1,6 +1,6 @@
 """The ViZDoom room, built from this file: a PWAD with a UDMF map, DECORATE actors and ACS bytecode.
 
-demo2program ships `doom_state.wad`; we rebuild an equivalent map (benchmark.md 5.3) instead of
+demo2program ships `vizdoom_env/asset/scenarios/doom_state.wad`; we rebuild an equivalent map instead of
 shipping theirs. Everything is written here in Python, with no external tool:
 
 * `TEXTMAP` (UDMF, `zdoom` namespace): the one-sector room x in [-512, 128], y in [64, 512], floor 0,
@@ -15,7 +15,7 @@ shipping theirs. Everything is written here in Python, with no external tool:
 
 The scripts have the numbers and arguments of the original, so episodes are set up with the same
 console commands (`puke 20 x y` for the player, 21-25 demons, 5-9 revenants, 15-19 hell knights,
-10-14 ammo) and inherit the engine's own spawn semantics (benchmark.md 5.5: reverse order within a
+10-14 ammo) and inherit the engine's own spawn semantics (docs/vizdoom.md: reverse order within a
 tic, silent failure when an actor does not fit).
 
 `map_path()` builds the file on first use into a cache directory (keyed by a hash of its bytes, so
@@ -31,7 +31,7 @@ from pathlib import Path
 
 from plans_py.files import atomic_path
 
-# -- the room (benchmark.md 5.3) ---------------------------------------------------------------------
+# -- the room (`vizdoom_env/asset/scenarios/doom_state.wad`) ---------------------------------------------
 
 ROOM_POLYGON = ((0, 512), (128, 512), (128, 64), (0, 64), (-512, 64), (-512, 512), (-160, 512))
 PLAYER_START = (-480, 288)
@@ -45,7 +45,7 @@ SPAWN_SCRIPTS = {"Demon": 21, "Revenant": 5, "HellKnight": 15, "MyAmmo": 10}
 MAX_PER_CLASS = 5
 MONSTER_TID_BASE = 1000  # spawned actor of script n gets tid 1000 + n
 
-# -- ACS (benchmark.md 5.3) --------------------------------------------------------------------------
+# -- ACS (`vizdoom_env/asset/scenarios/doom_state.wad`) --------------------------------------------------
 
 # ZDoom p-code numbers (p_acs.h), the only ones used here.
 PCD_TERMINATE = 1
@@ -111,7 +111,7 @@ def _player_script(strings: list[str]) -> _Script:
     """Script 20 (x, y): teleport the player, then face the room centre.
 
     As in the original, VectorAngle gets plain integers rather than fixed-point values, so the
-    facing snaps to the diagonal of the quadrant holding the centre (benchmark.md 5.3); the unused
+    facing snaps to the diagonal of the quadrant holding the centre (the scripts of `doom_state.wad`); the unused
     random(10, 15) draw is kept too.
     """
     s = _Script(strings)
