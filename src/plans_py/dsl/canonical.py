@@ -1,4 +1,5 @@
-"""demo2program's canonical form for program accuracy, reproduced exactly (benchmark.md 4.3, Q5).
+"""demo2program's canonical form for program accuracy, reproduced exactly (demo2program
+`karel_env/dsl/dsl_enum_program.py`, `exact_program_compare_karel`; docs/evaluation.md).
 
 The original maps a program to a flat token list and compares lists with `==`:
 
@@ -15,7 +16,7 @@ The original maps a program to a flat token list and compares lists with `==`:
 
 Its false positives (`IF c i( A B i)` equals `IF c i( A i) B`) and misses (swapped IFELSE branches, true
 loop identities) are kept on purpose: this is the published metric, not a semantic check (see
-`plans_py.dsl.equivalence` for that).
+`plans_py.evaluate.equivalence` for that).
 
 Nested WHILEs make the flat list huge (100**depth copies), so forms are kept compressed: a `Form`
 holds tokens and repetitions of sub-forms, with its flat length and two polynomial hashes of the flat
