@@ -1,4 +1,4 @@
-"""The Rosette 4 backend: persistent `racket rosette/worker.rkt` processes answering S-expression queries.
+"""The Rosette 4 backend: persistent `racket worker.rkt` processes answering S-expression queries.
 
 Python builds each query as an S-expression (sexpdata), writes it as one line to a worker's stdin and
 reads one answer line back: (sat FILL ...), (unsat) or (error "message"). The worker is started once
@@ -7,6 +7,9 @@ a timeout: a worker that does not answer in time is killed (with its z3 child) a
 
 The z3 binary: `z3_path` if given, else $PLANS_Z3, else the `z3` installed by the z3-solver package
 beside the Python interpreter, else `z3` on PATH, else Rosette's own.
+
+The Racket files ship inside the package (plans_py/rosette/, package data), so an installed plans-py
+finds them without a source checkout; `raco test src/plans_py/rosette` runs their own tests.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from importlib import resources
 from pathlib import Path
 
 import sexpdata
@@ -28,7 +32,10 @@ from plans_py.processes import child_preexec, launcher_script
 from plans_py.synth.backend import Outcome, Query
 from plans_py.synth.sketches import Actions, BlockFill, FilledSketch, IfFill, IfSlot, WhileFill
 
-WORKER = Path(__file__).resolve().parents[3] / "rosette" / "worker.rkt"
+# racket needs real files: the package is installed as files (never zipped), so the resource is a path.
+ROSETTE_DIR = Path(str(resources.files("plans_py") / "rosette"))
+WORKER = ROSETTE_DIR / "worker.rkt"  # the fast encoding every query goes to
+CHECK = ROSETTE_DIR / "check.rkt"  # a plain interpreter, the tests' independent check of WORKER
 STARTUP_TIMEOUT_S = 120.0
 INSTALL_HINT = "install Racket (`apt-get install racket`) and Rosette 4 (`raco pkg install rosette`)"
 
@@ -91,37 +98,78 @@ def encode_query(query: Query) -> str:
     return sexpdata.dumps(expr).replace("\n", " ")
 
 
-def _ints(value) -> tuple[int, ...]:
-    return tuple(int(x) for x in value)
+class _Malformed(ValueError):
+    """An answer line that does not have the protocol's shape (the message says which part)."""
+
+
+def _show(value) -> str:
+    try:
+        return sexpdata.dumps(value)
+    except Exception:  # an exotic parse result; repr still names it
+        return repr(value)
+
+
+def _index(value, limit: int, what: str) -> int:
+    # bool is an int in Python: a #t/#f where an index belongs is malformed, not 1/0.
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < limit:
+        raise _Malformed(f"{what} {_show(value)} is not an integer in 0..{limit - 1}")
+    return value
+
+
+def _actions(value, query: Query) -> tuple[int, ...]:
+    if not isinstance(value, list):
+        raise _Malformed(f"expected a list of actions, got {_show(value)}")
+    return tuple(_index(a, query.num_actions, "action") for a in value)
+
+
+def _negation(value) -> bool:
+    """A while's NEG: 0/1 as the worker writes it, or a Racket boolean (#t/#f, read by sexpdata)."""
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, int) and value in (0, 1):
+        return bool(value)
+    raise _Malformed(f"while negation {_show(value)} is not 0, 1, #t or #f")
+
+
+_FILL_ARITY = {"block": 2, "if": 4, "while": 4}
+
+
+def _fill(item, query: Query) -> BlockFill | IfFill | WhileFill:
+    kind = str(item[0]) if isinstance(item, list) and item and isinstance(item[0], sexpdata.Symbol) else None
+    if kind not in _FILL_ARITY:
+        raise _Malformed(f"expected a fill (block ...), (if ...) or (while ...), got {_show(item)}")
+    if len(item) != _FILL_ARITY[kind]:
+        raise _Malformed(f"({kind} ...) needs {_FILL_ARITY[kind] - 1} field(s), got {_show(item)}")
+    if kind == "block":
+        return BlockFill(_actions(item[1], query))
+    percept = _index(item[1], query.num_perceptions, "perception")
+    if kind == "if":
+        return IfFill(percept, _actions(item[2], query), _actions(item[3], query))
+    return WhileFill(percept, _negation(item[2]), _actions(item[3], query))
 
 
 def decode_answer(text: str, query: Query) -> tuple[str, FilledSketch | None, str | None]:
-    """(status, filled sketch, message) of one answer line."""
+    """(status, filled sketch, message) of one answer line; never raises: a line that is not a
+    well-formed answer to `query` is an `error` with a message that quotes it."""
+    quoted = repr(text[:200])
     try:
-        expr = sexpdata.loads(text)
+        # Racket writes booleans as #t/#f; `nil` means nothing in Racket, so it stays a symbol.
+        expr = sexpdata.loads(text, true="#t", false="#f", nil=None)
     except Exception as error:  # sexpdata raises several exception types on malformed input
-        return "error", None, f"unreadable answer from the Rosette worker: {text[:200]!r} ({error})"
-    head = str(expr[0]) if isinstance(expr, list) and expr else ""
-    if head == "unsat":
+        return "error", None, f"unreadable answer from the Rosette worker: {quoted} ({error})"
+    head = str(expr[0]) if isinstance(expr, list) and expr and isinstance(expr[0], sexpdata.Symbol) else ""
+    if head == "unsat" and len(expr) == 1:
         return "unsat", None, None
     if head == "error":
         return "error", None, f"racket: {expr[1] if len(expr) > 1 else '?'}"
     if head != "sat":
-        return "error", None, f"unexpected answer from the Rosette worker: {text[:200]!r}"
-    fills = []
-    for item in expr[1:]:
-        kind = str(item[0])
-        if kind == "block":
-            fills.append(BlockFill(_ints(item[1])))
-        elif kind == "if":
-            fills.append(IfFill(int(item[1]), _ints(item[2]), _ints(item[3])))
-        elif kind == "while":
-            fills.append(WhileFill(int(item[1]), bool(int(item[2])), _ints(item[3])))
-        else:
-            return "error", None, f"unknown fill {kind!r} in the Rosette answer"
+        return "error", None, f"unexpected answer from the Rosette worker: {quoted}"
     try:
-        return "sat", FilledSketch(query.sketch, tuple(fills)), None
-    except ValueError as error:
+        fills = tuple(_fill(item, query) for item in expr[1:])
+        return "sat", FilledSketch(query.sketch, fills), None
+    except _Malformed as error:
+        return "error", None, f"malformed Rosette answer {quoted}: {error}"
+    except ValueError as error:  # FilledSketch: the fills do not fit the sketch's slots
         return "error", None, f"Rosette model does not fit the sketch: {error}"
 
 
@@ -133,11 +181,11 @@ class _Worker:
     parent-death signal set in preexec_fn, z3 (which Rosette starts) through a launcher script that
     sets it too (plans_py/processes.py)."""
 
-    def __init__(self, racket: str, z3: str | None, launcher: str | None = None) -> None:
+    def __init__(self, racket: str, z3: str | None, launcher: str | None = None, script: Path = WORKER) -> None:
         # Racket's messages, kept for error reports; closed in kill().
         self.stderr = tempfile.TemporaryFile()  # noqa: SIM115
         z3_args = [launcher] if launcher else [z3] if z3 else []
-        args = [racket, str(WORKER), *z3_args]
+        args = [racket, str(script), *z3_args]
         try:
             self.process = subprocess.Popen(
                 args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.stderr, start_new_session=True,
@@ -152,7 +200,7 @@ class _Worker:
             self.kill()
             if "collection not found" in message or "rosette" in message and "not found" in message:
                 raise RosetteUnavailable(f"Rosette is not installed: {INSTALL_HINT} ({message})")
-            raise RosetteUnavailable(f"the Rosette worker {WORKER} did not start: {message or ready!r}")
+            raise RosetteUnavailable(f"the Rosette worker {script} did not start: {message or ready!r}")
         self.version = ready
 
     def readline(self, deadline: float) -> str | None:
@@ -202,8 +250,9 @@ class RosetteBackend:
 
     name = "rosette"
 
-    def __init__(self, z3_path: str | None = None) -> None:
+    def __init__(self, z3_path: str | None = None, script: Path = WORKER) -> None:
         self.racket = find_racket()
+        self.script = script  # WORKER; CHECK only in tests
         self.z3 = find_z3(z3_path)
         self.worker: _Worker | None = None
         self.restarts = 0
@@ -226,7 +275,7 @@ class RosetteBackend:
             if self.worker is not None:
                 self.worker.kill()
                 self.restarts += 1
-            self.worker = _Worker(self.racket, self.z3, self._launcher())
+            self.worker = _Worker(self.racket, self.z3, self._launcher(), self.script)
         return self.worker
 
     def solve(self, query: Query, timeout_s: float) -> Outcome:
@@ -252,7 +301,7 @@ class RosetteBackend:
 
     def describe(self) -> dict:
         return {"backend": "rosette", "racket": self.racket, "z3": self.z3 or "rosette's own",
-                "worker": str(WORKER)}
+                "worker": str(self.script)}
 
     def close(self) -> None:
         if self.worker is not None:

@@ -1,8 +1,9 @@
 #lang rosette
-;; plans-py Rosette 4 worker: answers sketch queries read from stdin, one S-expression per line.
+;; plans-py's Rosette 4 solver: answers sketch queries, one S-expression per line.
 ;;
-;; Started once per Python worker (racket worker.rkt [Z3-PATH]); it prints (ready VERSION) and then
-;; answers every query line with exactly one line:
+;; `racket worker.rkt [Z3-PATH]` runs the `main` submodule (what plans_py.synth.rosette_backend starts,
+;; once per Python solver process): it prints (ready VERSION) and then answers every query line read
+;; from stdin with exactly one line:
 ;;   (sat FILL ...)   one FILL per sketch slot:  (block (A ...))  (if P (A ...) (A ...))  (while P NEG (A ...))
 ;;   (unsat)
 ;;   (error "Racket's message")
@@ -10,17 +11,26 @@
 ;;   (query (actions A) (percepts P) (loop real | N) (sketch SLOT ...) (demos DEMO ...))
 ;;   SLOT = (block MAX) | (if BRANCH-MAX) | (while BODY-MAX)
 ;;   DEMO = ((a0 a1 ... a_{n-1}) (b_0 b_1 ... b_{(n+1)P-1}))   actions; perceptions flattened row-major, 0/1
+;; The module also provides `answer` (a query to its answer) and `run-query` (configure z3, print the
+;; answer line), which the files of `plans solve --emit-sketches` call; `raco test` runs `module+ test`.
 ;;
-;; The interpreter below runs a sketch on one concrete perception trace. Holes are symbolic constants
-;; created once per query and shared by every demonstration and every loop iteration; the position in
-;; the trace (number of actions emitted so far) is a symbolic integer. Reading past the trace is an
-;; out-of-range vector-ref, which Rosette turns into an assertion, so such paths are infeasible.
-;; A while loop re-checks its condition before every iteration until it is false; a trace of n
-;; actions allows at most n + 1 checks (every iteration emits an action), so the unrolling bound comes
-;; from the data, and running out of checks is infeasible, never a silent exit. With (loop N) the loop
-;; instead exits silently after N iterations, as the original PLANS constructs did.
+;; The encoding is hand-compiled, the same as plans_py/synth/z3_backend.py's: holes are symbolic
+;; constants created once per query and shared by every demonstration and every loop iteration, but
+;; the interpreter does not run on a symbolic position. It follows each demonstration's concrete trace
+;; as a *set of positions*: reach[v], one symbolic Boolean per position v (v actions emitted so far),
+;; says "the run can be at v". Perceptions and actions are therefore read from the trace directly and
+;; only the holes are symbolic, which keeps the formulas small (a plain interpreter over a symbolic
+;; position, check.rkt beside this file, answers the same queries far more slowly; the tests compare
+;; them). A run must end exactly where the demonstration ends: reach[n] is asserted after the last slot.
+;; With (loop real) a while loop re-checks its condition before every iteration until it is false; a
+;; trace of n actions allows at most n + 1 checks (every iteration emits an action), so the unrolling
+;; bound comes from the data, and a condition still true at the end of the trace makes that filling
+;; infeasible, never a silent exit. With (loop N) the loop instead exits silently after N iterations,
+;; as the original PLANS code's bounded loop did (its rosette/vizdoom_synthax/constructs.rkt).
 
-(require rosette/solver/smt/z3 racket/port)
+(require rosette/solver/smt/z3)
+
+(provide answer run-query use-z3! serve fields field)
 
 (struct block-hole (len acts))
 (struct if-hole (percept then else))
@@ -173,24 +183,73 @@
         (cons 'sat (for/list ([h holes]) (hole-value h complete))))
       (list 'unsat)))
 
-(define (main)
+;; Modern z3 lists Rosette's define-fun'd subterms in its models, and Rosette 4's model decoder
+;; inlines them (exponentially, in practice it hangs): ask z3 for the declared constants only.
+(define z3-options
+  (hash ':auto-config 'true ':produce-unsat-cores 'false ':smt.relevancy 2 ':model.user_functions 'false))
+
+;; Use z3 at `path` (#f: $PLANS_Z3 if set, else Rosette's own z3).
+(define (use-z3! path)
+  (define chosen (or path (let ([env (getenv "PLANS_Z3")]) (and env (not (string=? env "")) env))))
+  (current-solver (if chosen (z3 #:path chosen #:options z3-options) (z3 #:options z3-options))))
+
+;; The answer to one query as it goes on the wire: a Racket failure becomes (error "message").
+(define (safe-answer answer-of q)
+  (with-handlers ([exn:fail? (lambda (e) (list 'error (exn-message e)))])
+    (answer-of q)))
+
+;; Answer one query on stdout, as one line of the worker would (the --emit-sketches files call this).
+(define (run-query q #:z3 [path #f])
+  (use-z3! path)
+  (write (safe-answer answer q)) (newline) (flush-output))
+
+;; The line protocol: (ready VERSION), then one answer line per query line until end of input.
+(define (serve answer-of)
   (define args (current-command-line-arguments))
-  ;; Modern z3 lists Rosette's define-fun'd subterms in its models, and Rosette 4's model decoder
-  ;; inlines them (exponentially, in practice it hangs): ask z3 for the declared constants only.
-  (define options
-    (hash ':auto-config 'true ':produce-unsat-cores 'false ':smt.relevancy 2 ':model.user_functions 'false))
-  (current-solver
-   (if (> (vector-length args) 0)
-       (z3 #:path (vector-ref args 0) #:options options)
-       (z3 #:options options)))
+  (use-z3! (and (> (vector-length args) 0) (vector-ref args 0)))
   (write (list 'ready (version))) (newline) (flush-output)
   (let loop ()
     (define q (read))
     (unless (eof-object? q)
-      (define reply
-        (with-handlers ([exn:fail? (lambda (e) (list 'error (exn-message e)))])
-          (answer q)))
-      (write reply) (newline) (flush-output)
+      (write (safe-answer answer-of q)) (newline) (flush-output)
       (loop))))
 
-(main)
+(module+ main
+  (serve answer))
+
+(module+ test
+  (require rackunit)
+  (use-z3! #f)
+  ;; A demonstration: actions, and per position the perception vector (as 0/1), flattened.
+  (define (q sketch loop . demos)
+    `(query (actions 3) (percepts 2) (loop ,loop) (sketch ,@sketch) (demos ,@demos)))
+  ;; move move turn, with percept 0 true at positions 0 and 1 (front clear), false at 2 and 3.
+  (define demo-a '((0 0 1) (1 0 1 0 0 1 0 1)))
+  ;; move turn: percept 0 true at 0 only.
+  (define demo-b '((0 1) (1 1 0 0 0 0)))
+
+  (test-case "a block fills with the demonstration's actions"
+    (check-equal? (answer (q '((block 3)) 'real demo-a)) '(sat (block (0 0 1)))))
+  (test-case "a block too short for the demonstration is unsat"
+    (check-equal? (answer (q '((block 2)) 'real demo-a)) '(unsat)))
+  (test-case "two demonstrations with different actions need a loop"
+    (check-equal? (answer (q '((block 3)) 'real demo-a demo-b)) '(unsat))
+    (define reply (answer (q '((block 0) (while 1) (block 1)) 'real demo-a demo-b)))
+    (check-equal? (car reply) 'sat)
+    (check-match reply `(sat (block ()) (while 0 0 (0)) (block (1)))))
+  (test-case "the run must end where the demonstration ends"
+    (check-equal? (answer (q '((block 4)) 'real '((0) (1 0 1 0)))) '(sat (block (0))))
+    (check-equal? (answer (q '((block 0) (while 1) (block 0)) 'real '((0 0) (1 0 1 0 1 0)))) '(unsat)))
+  (test-case "a bounded loop exits silently after N iterations"
+    ;; percept 0 holds everywhere, percept 1 alternates: only `while p0` runs at every position
+    (define three-moves '((0 0 0) (1 1 1 0 1 1 1 0)))
+    (check-equal? (car (answer (q '((block 0) (while 1) (block 0)) 2 three-moves))) 'unsat)
+    (check-match (answer (q '((block 0) (while 1) (block 1)) 2 three-moves))
+                 `(sat (block ()) (while 0 0 (0)) (block (0)))))
+  (test-case "an if reads the perception at the current position"
+    ;; percept 1 is the same in both demonstrations, so only percept 0 can tell them apart
+    (check-match (answer (q '((block 0) (if 1) (block 0)) 'real '((0) (1 1 0 0)) '((1) (0 1 0 0))))
+                 `(sat (block ()) (if 0 (0) (1)) (block ()))))
+  (test-case "a malformed query is an error line, not a crash"
+    (check-exn exn:fail? (lambda () (answer '(query (actions 5)))))
+    (check-match (safe-answer answer '(query (actions 5))) `(error ,(? string?)))))
