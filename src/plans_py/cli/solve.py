@@ -15,8 +15,12 @@ from plans_py.synth.sketches import PROFILES
 
 @click.command()
 @click.argument("specs", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="solutions.jsonl: one JSON line per program, appended as programs finish.")
+@click.option("--emit-sketches", "emit_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Instead of solving, write every query the search could ask (each filter step x ladder step) "
+              "as a self-contained Racket file under this directory; `racket FILE` prints the Rosette worker's "
+              "answer.")
 @click.option("--filter", "filter_mode", type=click.Choice(FILTER_MODES), default="none", show_default=True,
               help="none: every demo; static: actionconf >= 0.98 and perconf >= 0.9; dynamic: actionconf >= 0.98, "
               "then the most perception-confident 100%, 95%, 90%, 80%, ... 10% of the demos.")
@@ -33,16 +37,24 @@ from plans_py.synth.sketches import PROFILES
               help="Static filtering only.")
 @click.option("--z3", "z3_path", type=click.Path(dir_okay=False), default=None,
               help="z3 binary for Rosette (default: $PLANS_Z3, the z3-solver package's z3, z3 on PATH, Rosette's).")
-def solve(specs: Path, out: Path, filter_mode: str, backend: str | None, profile: str, workers: int,
-          timeout_s: float, action_threshold: float, perception_threshold: float, z3_path: str | None) -> None:
+def solve(specs: Path, out: Path | None, emit_dir: Path | None, filter_mode: str, backend: str | None, profile: str,
+          workers: int, timeout_s: float, action_threshold: float, perception_threshold: float,
+          z3_path: str | None) -> None:
     """Synthesize a program for every entry of SPECS (written by `plans infer`).
 
     For each program the kept demonstrations (after filtering) are given to the solver one sketch of
     the cost ladder at a time; the first satisfiable sketch wins. Re-running the same command skips
-    the programs already in --out. Provenance goes to OUT.meta.json.
+    the programs already in --out. Provenance goes to OUT.meta.json. With --emit-sketches DIR the
+    queries are written as Racket files instead, and nothing is solved.
     """
     from plans_py.synth.runner import default_backend, run_solve
 
+    if (out is None) == (emit_dir is None):
+        both = " (not both)" if out is not None else ""
+        raise click.UsageError(f"give --out (solve the programs) or --emit-sketches DIR (write their queries){both}")
+    if emit_dir is not None:
+        _emit(specs, emit_dir, profile, FilterConfig(filter_mode, action_threshold, perception_threshold), z3_path)
+        return
     if backend is None:
         backend, why = default_backend()
         choice = f"default: {backend} ({why})"
@@ -67,3 +79,12 @@ def solve(specs: Path, out: Path, filter_mode: str, backend: str | None, profile
             bar.close()
     summary = ", ".join(f"{status} {count}" for status, count in sorted(counts.items()))
     click.echo(f"{out}: {summary} ({time.perf_counter() - start:.1f} s)")
+
+
+def _emit(specs: Path, emit_dir: Path, profile: str, config: FilterConfig, z3_path: str | None) -> None:
+    from plans_py.synth.emit import emit_sketches
+    from plans_py.synth.rosette_backend import find_z3
+    from plans_py.synth.sketches import profile as get_profile
+
+    count = emit_sketches(specs, emit_dir, get_profile(profile), config, find_z3(z3_path))
+    click.echo(f"{emit_dir}: {count} query files (racket FILE answers one)")
