@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-slow lint demo reproduce readme-results benchmarks vizdoom-map clean docker
+.PHONY: install test test-rosette test-slow lint demo reproduce readme-results benchmarks vizdoom-map clean docker
 
 $(STAMP): pyproject.toml scripts/install.sh
 	scripts/install.sh $(VENV)
@@ -11,8 +11,14 @@ $(STAMP): pyproject.toml scripts/install.sh
 
 install: $(STAMP)
 
-test: $(STAMP)
+test: $(STAMP) test-rosette
 	$(PY) -m pytest -q
+
+# The Racket files' own rackunit tests (module+ test), where Racket is installed.
+RKT_DIR := src/plans_py/rosette
+test-rosette:
+	@if command -v raco >/dev/null 2>&1; then raco test $(RKT_DIR); \
+	else echo "test-rosette: skipped, raco (Racket) is not on PATH (apt-get install racket; raco pkg install rosette)"; fi
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow

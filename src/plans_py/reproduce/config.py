@@ -90,12 +90,34 @@ def expect_probability_list(table: Table, key: str) -> list[float]:
     return [float(p) for p in values]
 
 
+def packaged_configs() -> dict[str, Path]:
+    """The named configs shipped in the package (plans_py/configs, the repository's configs/), by name."""
+    from importlib import resources
+
+    # Installed as files (never zipped), so the resource is a real path.
+    folder = Path(str(resources.files("plans_py") / "configs"))
+    return {p.stem: p for p in sorted(folder.glob("*.toml"))} if folder.is_dir() else {}
+
+
+def resolve_config(path: str | Path) -> Path:
+    """`path` itself where it exists; otherwise a bare name (`karel-quick`, `karel-quick.toml`) is the
+    packaged config of that name, so `--config karel-quick` works after a plain `pip install`."""
+    path = Path(path)
+    if path.exists():
+        return path
+    names = packaged_configs()
+    if path.parent == Path(".") and path.suffix in ("", ".toml"):
+        if path.stem in names:
+            return names[path.stem]
+        raise ConfigError(f"{path}: no such config file, and no packaged config of that name; "
+                          f"expected one of: {', '.join(names)}")
+    raise ConfigError(f"{path}: no such config file (see configs/ for examples; packaged names: {', '.join(names)})")
+
+
 def load_config(path: str | Path) -> ExperimentConfig:
     """The whole config, every table's keys, types and ranges checked, so that `--dry-run` and the first
     stage refuse what would otherwise fail hours later at its own stage."""
-    path = Path(path)
-    if not path.exists():
-        raise ConfigError(f"{path}: no such config file (see configs/ for examples)")
+    path = resolve_config(path)
     raw = read_toml(path)
     for name in raw:
         if name not in _TABLES:
