@@ -188,9 +188,10 @@
 (define z3-options
   (hash ':auto-config 'true ':produce-unsat-cores 'false ':smt.relevancy 2 ':model.user_functions 'false))
 
-;; Use z3 at `path` (#f: $PLANS_Z3 if set, else Rosette's own z3).
+;; Use z3 at `path` (#f or "": $PLANS_Z3 if set and not empty, else Rosette's own z3).
 (define (use-z3! path)
-  (define chosen (or path (let ([env (getenv "PLANS_Z3")]) (and env (not (string=? env "")) env))))
+  (define (given s) (and s (not (string=? s "")) s))
+  (define chosen (or (given path) (given (getenv "PLANS_Z3"))))
   (current-solver (if chosen (z3 #:path chosen #:options z3-options) (z3 #:options z3-options))))
 
 ;; The answer to one query as it goes on the wire: a Racket failure becomes (error "message").

@@ -10,11 +10,13 @@ perconf(demo)    = min confidence over every perception token of every state and
   search walks the whole sketch ladder inside each proportion.
 
 Comparison: the paper keeps a demo whose confidence is >= the threshold; the original code removed it
-when its confidence was <= the threshold (plans-original.md 2.4), so a demo exactly at 0.98 was lost.
+when its confidence was <= the threshold (`filter_action_threshold` / `filter_perception_threshold` in
+PLANS' solver code, `solver.py` / `solver_input_generator.py`), so a demo exactly at 0.98 was lost.
 We follow the paper (keep at equality); `FilterConfig.keep_at_threshold=False` gives the original.
 
 The thresholds and proportions live here and nowhere else; every environment accepts every mode
-(the original ignored the mode for Karel and crashed on Karel + dynamic, plans-original.md 6.C.12).
+(the original's `Solver.__init__`, PLANS' `solver.py`, set every Karel threshold to 0 whatever the mode,
+and Karel + dynamic asked `np.argpartition` for an out-of-range index and crashed).
 """
 
 from __future__ import annotations

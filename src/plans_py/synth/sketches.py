@@ -9,12 +9,15 @@ satisfiable, so the ladder order realises both the cost ordering and the paper's
 
 Two profiles exist (docs/synthesizer.md):
 
-* `paper` - the ladders and block bounds of the original sketch files (plans-original.md 2.5, 3.3),
-  with the DSL's real loop semantics: the condition is re-checked before every iteration and the loop
-  runs until it is false. Karel bodies are at most 10 actions (the Karel constructs file).
-* `plans2020` - the bounds the original code actually ran with (plans-original.md 6.A.1-2): the
-  ViZDoom constructs for both environments, i.e. if branches and loop bodies of at most 3 actions
-  and at most 4 loop iterations, after which the loop exits silently even if its condition holds.
+* `paper` - the ladders and block bounds of the original sketch files (PLANS' `solver.py`,
+  `Solver.solve`, for the order; `rosette/karel_synthax/*.rkt` and `rosette/vizdoom_synthax/*.rkt`
+  for the bounds; docs/synthesizer.md, "Cost and ladders"), with the DSL's real loop semantics: the
+  condition is re-checked before every iteration and the loop runs until it is false. Karel bodies
+  are at most 10 actions (the Karel constructs file, `rosette/karel_synthax/constructs.rkt`).
+* `plans2020` - the bounds the original code actually ran with (PLANS' `rosette_query_generator.py`
+  includes `rosette/vizdoom_synthax/constructs.rkt` for both environments; docs/synthesizer.md,
+  "Profiles"): if branches and loop bodies of at most 3 actions and at most 4 loop iterations,
+  after which the loop exits silently even if its condition holds.
 
 Both profiles require a loop body of at least one action and an if with at least one non-empty
 branch: the DSL has no empty block, and such statements would be no-ops anyway.
@@ -86,7 +89,8 @@ class Profile:
 
 
 def karel_ladder(body_max: int) -> tuple[Sketch, ...]:
-    """plans-original.md 2.5 (Karel, default order) with the block bounds of 3.3."""
+    """The Karel order of PLANS' `solver.py` (`Solver.solve`, default heuristics) with the block bounds
+    of its `rosette/karel_synthax/` sketch files."""
     loop = WhileSlot(body_max)
     return (
         Sketch("0_if_0_while", (Actions(20),)),
@@ -98,7 +102,8 @@ def karel_ladder(body_max: int) -> tuple[Sketch, ...]:
 
 
 def vizdoom_ladder(body_max: int = 3) -> tuple[Sketch, ...]:
-    """plans-original.md 2.5 (ViZDoom, "prefer if") with the block bounds of 3.3."""
+    """The ViZDoom order of PLANS' `solver.py` (`Solver.solve`, "prefer if") with the block bounds of
+    its `rosette/vizdoom_synthax/` sketch files."""
     block = Actions(3)
     return (
         Sketch("0_if_0_while", (block,)),
@@ -181,9 +186,10 @@ class FilledSketch:
 def hoist_common_suffix(filled: FilledSketch) -> FilledSketch:
     """Move actions that end both branches of an if into the block after it, where that block has room.
 
-    The solver returns any model of a sketch (no minimality inside a sketch, plans-original.md 6.A.3),
-    and it often duplicates a trailing action into both branches. Hoisting is exact: the program emits
-    the same actions on every trace, so consistency is unchanged; it only gives the shorter program.
+    The solver returns any model of a sketch (no minimality inside a sketch: the original, too, took
+    whatever model z3 returned), and it often duplicates a trailing action into both branches.
+    Hoisting is exact: the program emits the same actions on every trace, so consistency is unchanged;
+    it only gives the shorter program.
     """
     slots, fills = filled.sketch.slots, list(filled.fills)
     for i in range(len(slots)):

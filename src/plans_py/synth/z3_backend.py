@@ -1,6 +1,6 @@
 """The sketch semantics encoded directly with z3py, in process (no Racket needed).
 
-The same interpreter as rosette/worker.rkt: holes are z3 constants shared by every demonstration; a
+The same interpreter as plans_py/rosette/worker.rkt: holes are z3 constants shared by every demonstration; a
 run over one concrete trace is followed as a *set of positions*, reach[v] being a Boolean term "the run
 is at position v" (v actions emitted so far). Positions are concrete, so every perception and action is
 read from the trace directly; guards that are certainly false are dropped while building (Python
