@@ -57,8 +57,9 @@ workers = 1
 SKIPPED_NAMES = {"timing.json", "report.md", "config.toml"}
 SKIPPED_SUFFIXES = (".log", ".png", ".lock")
 # Keys whose values differ between any two runs of the same code (clocks, the command line's paths, the
-# commit, hashes of files that hold those): left out of the fingerprint.
-RUN_KEYS = ("seconds", "elapsed", "time", "created", "started", "finished", "argv", "code_version")
+# commit, where the Rosette worker file is installed, hashes of files that hold those): left out of the
+# fingerprint.
+RUN_KEYS = ("seconds", "elapsed", "time", "created", "started", "finished", "argv", "code_version", "worker")
 
 
 def _is_run_key(key: str) -> bool:
