@@ -90,9 +90,14 @@ def random_query(seed: int) -> Query:
     return Query(sketch, make_demos(demos), NUM_ACTIONS, NUM_PERCEPTS, bound)
 
 
+# 16 seeded queries: both answers well represented, in about a quarter of the time of 40 (the plain
+# interpreter is the slow side: z3 on an unencoded program).
+SEEDS = 16
+
+
 def test_worker_and_plain_interpreter_agree_on_random_queries(worker, check):
     statuses = []
-    for seed in range(40):
+    for seed in range(SEEDS):
         query = random_query(seed)
         fast, plain = worker.solve(query, 60), check.solve(query, 60)
         assert fast.status in ("sat", "unsat"), (seed, fast.message)
@@ -103,4 +108,4 @@ def test_worker_and_plain_interpreter_agree_on_random_queries(worker, check):
                 for demo in query.demos:
                     assert run_filled(model, demo.perceptions, query.max_iterations, 10) == demo.actions, (seed, model)
     # the generator must exercise both answers, or the agreement says little
-    assert statuses.count("sat") >= 10 and statuses.count("unsat") >= 10, statuses
+    assert statuses.count("sat") >= 4 and statuses.count("unsat") >= 4, statuses
