@@ -1,6 +1,7 @@
 """Count demo2program canonical classes among a dataset's first N ground-truth programs.
 
-benchmark.md 4.3 / 7 (E1): the first 2,000 programs of the default seed-123 stream form 1,969 classes.
+demo2program's canonicaliser (`karel_env/dsl/dsl_enum_program.py`), run on the first 2,000 programs of the
+default seed-123 stream, gives 1,969 classes (docs/datasets.md, "Reference values"; docs/evaluation.md).
 
     python benchmarks/canonical_classes.py DATASET_DIR [--first 2000]
 

@@ -7,7 +7,7 @@ It prints, on the same machine in one run: where the time of one program goes (d
 it, then building its arrays and writing its HDF5 group), the bit-exact mode (`--workers 1`), the
 parallel mode with 1 and with 2 worker processes (its scaling), and the speed-ups between them.
 
-The original generator needs about 0.8 s per program on one core (benchmark.md 2.7-bis), i.e. about
+The original generator needs about 0.8 s per program on one core (docs/datasets.md, "Reference values"), i.e. about
 8 hours for the default 35,000-program dataset. Figures are printed, not asserted.
 """
 

@@ -1,5 +1,6 @@
-"""demo2program's canonical form (benchmark.md 4.3): the equivalence table, the compressed comparison
-against the plain flat-list comparison, and the 1,969-classes fact."""
+"""demo2program's canonical form (`karel_env/dsl/dsl_enum_program.py`; docs/evaluation.md): the
+equivalence table, the compressed comparison against the plain flat-list comparison, and the 1,969-classes
+fact."""
 
 from __future__ import annotations
 
@@ -135,7 +136,8 @@ def test_repeat_equals_its_unrolling(program, times):
 # -- the generated dataset --------------------------------------------------------------------------
 
 # Pairs among the first 2,000 ground-truth programs of the default stream that share a class
-# (found by benchmarks/canonical_classes.py; benchmark.md 4.3 quotes the first kind).
+# (found by benchmarks/canonical_classes.py; the first kind, a REPEAT against its unrolling, is in the
+# table of docs/evaluation.md).
 STREAM_PAIRS = [
     ("move move REPEAT R=2 r( turnRight r) move move move",
      "move move turnRight turnRight move move REPEAT R=1 r( move r)"),

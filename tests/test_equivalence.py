@@ -22,7 +22,7 @@ def karel(body: str) -> Program:
 
 
 EQUIVALENT = [
-    # Swapped IFELSE branches under negation: canonical form says no (benchmark.md 4.3).
+    # Swapped IFELSE branches under negation: canonical form says no (docs/evaluation.md's table).
     ("IFELSE c( frontIsClear c) i( move i) ELSE e( turnLeft e)",
      "IFELSE c( not c( frontIsClear c) c) i( turnLeft i) ELSE e( move e)"),
     ("IF c( noMarkersPresent c) i( putMarker i)", "IF c( not c( markersPresent c) c) i( putMarker i)"),

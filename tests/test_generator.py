@@ -1,4 +1,4 @@
-"""The Karel generator against the original's reference values (benchmark.md 2.6) and itself."""
+"""The Karel generator against the original's reference values (docs/datasets.md, "Reference values") and itself."""
 
 from plans_py.data.karel_dataset import demo_arrays
 from plans_py.dsl.semantics import Budget, execute, replay
@@ -61,7 +61,7 @@ def test_interpreters_reproduce_every_demo_of_2000_programs(first_programs):
 
 
 def test_statistics_resemble_the_original_run(first_programs):
-    """benchmark.md 2.7-bis, measured on the original's first 2,000 programs."""
+    """Measured by running the original generator on its first 2,000 programs (docs/datasets.md)."""
     codes = [p.code for p in first_programs]
     share = lambda word: sum(word in c.split() for c in codes) / len(codes)  # noqa: E731
     assert abs(share("WHILE") - 0.319) < 0.005

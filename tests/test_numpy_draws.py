@@ -27,7 +27,7 @@ def test_random_sample_randint_and_choice_match_numpy(seed):
 
 
 def reference_state(rng: np.random.RandomState, h=8, w=8, wall_prob=0.1) -> KarelState:
-    """generate_single_state written plainly with numpy's own calls (benchmark.md 1.3)."""
+    """generate_single_state written plainly with numpy's own calls (demo2program's `karel_env/generator.py`)."""
     wall = rng.rand(h, w) > 1 - wall_prob
     wall[0, :] = wall[h - 1, :] = wall[:, 0] = wall[:, w - 1] = True
     while True:

@@ -163,7 +163,7 @@ def test_known_scene_perceptions(game):
     assert not first.perceptions[P["ISTHERE HellKnight"]]  # behind the player: not drawn
     assert not first.perceptions[P["ISTHERE Revenant"]]
     assert first.count("Demon") == 1 and first.count("HellKnight") == 1
-    shot = game.step(A["ATTACK"])  # captured right after the shot (benchmark.md 5.6)
+    shot = game.step(A["ATTACK"])  # captured right after the shot (docs/vizdoom.md, "Environment facts")
     assert not shot.perceptions[P["ISTHERE Demon"]] and not shot.perceptions[P["INTARGET Demon"]]
     assert any(label.name == "DeadDemon" for label in shot.labels)
     turned = game.step(A["TURN_LEFT"])
@@ -171,7 +171,8 @@ def test_known_scene_perceptions(game):
 
 
 def test_spawns_are_tested_against_the_player_start_spot(game):
-    # benchmark.md 5.5: monsters spawn before the player is teleported, so (-470, 300) is blocked.
+    # The original's `vizdoom_env/vizdoom_env.py` spawns monsters before it teleports the player, so (-470, 300),
+    # next to the start spot, is blocked (docs/vizdoom.md, "The map is ours").
     first = game.reset(DoomInit((-100, 300), demons=((-470, 300), (-200, 200))))
     assert first.count("Demon") == 1
 
