@@ -1,31 +1,67 @@
-"""Shared fixtures: small generated datasets, made once per test session."""
+"""Shared fixtures: small generated datasets and programs of the default stream, made once per test session."""
 
 from __future__ import annotations
 
-import itertools
 import shutil
+from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import pytest
 
 from plans_py.data.defaults import KarelDatasetConfig
-from plans_py.data.karel_generator import generate
+from plans_py.data.karel_generator import GeneratedProgram, generate
+
+
+class StreamPrefix:
+    """The first n programs of the default seed-123 stream, drawn lazily: a session pays once for the
+    longest prefix any of its tests asks for, and a test run alone only for its own."""
+
+    def __init__(self) -> None:
+        self._stream = generate(KarelDatasetConfig())
+        self._programs: list[GeneratedProgram] = []
+
+    def __call__(self, n: int) -> list[GeneratedProgram]:
+        while len(self._programs) < n:
+            self._programs.append(next(self._stream))
+        return self._programs[:n]
 
 
 @pytest.fixture(scope="session")
-def first_programs():
+def stream_prefix() -> StreamPrefix:
+    return StreamPrefix()
+
+
+@pytest.fixture(scope="session")
+def first_programs(stream_prefix: StreamPrefix) -> list[GeneratedProgram]:
     """The first 2,000 programs of the default seed-123 stream (in memory, no files)."""
-    return list(itertools.islice(generate(KarelDatasetConfig()), 2000))
+    return stream_prefix(2000)
 
 
 @pytest.fixture(scope="session")
-def tiny_dataset(tmp_path_factory):
-    """A 60-program dataset directory written by the real writer."""
+def karel_dataset(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[..., Path]]:
+    """`karel_dataset(num_train, num_test, num_val)`: a Karel dataset directory of the default stream written
+    by the real writer, made once per session for each size. Shared: a test that changes one copies it."""
     from plans_py.data.karel_dataset import generate_dataset
 
-    out = tmp_path_factory.mktemp("karel") / "ds"
-    generate_dataset(out, KarelDatasetConfig(num_train=40, num_test=10, num_val=10))
-    yield out
-    shutil.rmtree(out, ignore_errors=True)
+    made: dict[tuple[int, int, int], Path] = {}
+
+    def make(num_train: int, num_test: int, num_val: int) -> Path:
+        key = (num_train, num_test, num_val)
+        if key not in made:
+            out = tmp_path_factory.mktemp("karel") / "ds"
+            generate_dataset(out, KarelDatasetConfig(num_train=num_train, num_test=num_test, num_val=num_val))
+            made[key] = out
+        return made[key]
+
+    yield make
+    for path in made.values():
+        shutil.rmtree(path, ignore_errors=True)
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(karel_dataset: Callable[..., Path]) -> Path:
+    """A 60-program dataset directory (40 / 10 / 10) written by the real writer."""
+    return karel_dataset(40, 10, 10)
 
 
 def rosette_available() -> tuple[bool, str]:

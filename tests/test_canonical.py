@@ -152,14 +152,8 @@ def test_pairs_from_the_stream(left, right):
 
 
 @pytest.mark.slow
-def test_first_2000_programs_form_1969_classes():
-    import itertools
-
-    from plans_py.data.defaults import KarelDatasetConfig
-    from plans_py.data.karel_generator import generate
-
-    programs = [karel(g.code[len("DEF run m( "):-len(" m)")])
-                for g in itertools.islice(generate(KarelDatasetConfig()), 2000)]
+def test_first_2000_programs_form_1969_classes(first_programs):
+    programs = [karel(g.code[len("DEF run m( "):-len(" m)")]) for g in first_programs]
     classes = canonical_classes(programs, KAREL)
     assert len(classes) == 1969
     assert sum(len(c) >= 2 for c in classes) == 25

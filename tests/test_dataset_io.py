@@ -19,10 +19,10 @@ from plans_py.envs.karel import from_tensor
 SMALL = KarelDatasetConfig(num_train=24, num_test=8, num_val=8)
 
 
-def test_layout_matches_demo2program(tiny_dataset, first_programs):
+def test_layout_matches_demo2program(tiny_dataset, stream_prefix):
     with h5py.File(tiny_dataset / "data.hdf5", "r") as f:
         ids = (tiny_dataset / "id.txt").read_text().split()
-        assert ids[:3] == [p.id for p in first_programs[:3]]
+        assert ids[:3] == [p.id for p in stream_prefix(3)]
         group = f[ids[1]]
         expected = {"program": np.int8, "s_h": bool, "s_h_len": np.int16, "a_h": np.int8, "a_h_len": np.int16,
                     "per": bool, "test_s_h": bool, "test_s_h_len": np.int16, "test_a_h": np.int8,
@@ -39,10 +39,10 @@ def test_layout_matches_demo2program(tiny_dataset, first_programs):
         assert info["dsl_type"] == b"prob"
 
 
-def test_reader_round_trips_the_generator(tiny_dataset, first_programs):
+def test_reader_round_trips_the_generator(tiny_dataset, stream_prefix):
     with Dataset(tiny_dataset) as dataset:
         assert dataset.env == "karel" and len(dataset.ids) == 60
-        for generated in first_programs[:60]:
+        for generated in stream_prefix(60):
             record = dataset.record(generated.id)
             program = parse(record.program.tolist(), KAREL)
             assert " ".join(generated.code.split()) == " ".join(

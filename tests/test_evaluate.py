@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 
@@ -23,14 +22,8 @@ from plans_py.evaluate.solutions import Solution, SolutionsError, SolutionsFile,
 
 
 @pytest.fixture(scope="module")
-def dataset_dir(tmp_path_factory):
-    from plans_py.data.defaults import KarelDatasetConfig
-    from plans_py.data.karel_dataset import generate_dataset
-
-    out = tmp_path_factory.mktemp("karel") / "ds"
-    generate_dataset(out, KarelDatasetConfig(num_train=5, num_test=12, num_val=3))
-    yield out
-    shutil.rmtree(out, ignore_errors=True)
+def dataset_dir(karel_dataset):
+    return karel_dataset(5, 12, 3)
 
 
 def ground_truth(dataset_dir) -> dict[str, str]:

@@ -14,8 +14,6 @@ import pytest
 import torch
 
 from plans_py.data.dataset import DatasetError
-from plans_py.data.defaults import KarelDatasetConfig
-from plans_py.data.karel_dataset import generate_dataset
 from plans_py.neural.checkpoint import CheckpointError, check_compatible, kept_steps, load_checkpoint
 from plans_py.neural.data import Shapes, load_split
 from plans_py.neural.infer import demo_specs, infer_specs
@@ -37,10 +35,8 @@ K = 3
 
 
 @pytest.fixture(scope="module")
-def dataset(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("karel")
-    generate_dataset(out, KarelDatasetConfig(num_train=24, num_test=4, num_val=4))
-    return out
+def dataset(karel_dataset) -> Path:
+    return karel_dataset(24, 4, 4)
 
 
 def tiny(arch: str, steps: int, **changes) -> TrainConfig:

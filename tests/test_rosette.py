@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from plans_py.dsl import KAREL, parse
@@ -13,7 +13,7 @@ from plans_py.synth.backend import Query, make_demos
 from plans_py.synth.rosette_backend import RosetteBackend, decode_answer, encode_query, rosette_available
 from plans_py.synth.sketches import PROFILES, Actions, Sketch, WhileSlot, run_filled
 from plans_py.synth.z3_backend import Z3Backend
-from test_synth import filled_sketches, traces_for  # the same generators as the Z3 tests
+from strategies import filled_sketches, traces_for  # the same generators as the Z3 tests
 
 USABLE, REASON = rosette_available()
 pytestmark = [pytest.mark.rosette, pytest.mark.skipif(not USABLE, reason=REASON)]
@@ -111,8 +111,7 @@ def test_solve_program_with_rosette_checks_with_the_dsl(rosette):
 def test_rosette_and_z3_agree_on_random_sketches(rosette, data, seed, bound):
     filled = data.draw(filled_sketches())
     demos = traces_for(filled, seed, 3, bound)
-    if not demos:
-        return
+    assume(demos)  # a sketch that crashes or runs too long on every trace has no demos to fit
     # the generating sketch is sat; a shorter prefix of the ladder may or may not be
     for sketch in (filled.sketch, PAPER.ladder("karel")[0], PAPER.ladder("karel")[1]):
         query = Query(sketch, demos, 5, 5, bound)

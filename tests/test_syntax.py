@@ -40,8 +40,12 @@ def test_parse_print_round_trip(vocab, data):
     assert parse(to_ids(program, vocab), vocab) == program
 
 
-def test_generated_programs_round_trip(first_programs):
-    for generated in first_programs:
+def test_generated_programs_round_trip(stream_prefix):
+    # 200 programs hold every construct of the grammar (WHILE in about a third, REPEAT, IF, IFELSE, not);
+    # test_generator.py replays all 2,000.
+    programs = stream_prefix(200)
+    assert {"WHILE", "REPEAT", "IF", "IFELSE", "not"} <= {word for p in programs for word in p.code.split()}
+    for generated in programs:
         assert to_string(parse(generated.code, KAREL)) == generated.code
 
 

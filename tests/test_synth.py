@@ -7,11 +7,10 @@ import json
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from plans_py.data.dataset import Dataset
-from plans_py.data.defaults import KarelDatasetConfig
 from plans_py.dsl import KAREL, parse, to_string
 from plans_py.dsl.semantics import consistent
 from plans_py.synth.backend import Query, make_demos
@@ -36,6 +35,7 @@ from plans_py.synth.sketches import (
 )
 from plans_py.synth.specs import DemoSpec, ProgramSpec, Specs
 from plans_py.synth.z3_backend import Z3Backend
+from strategies import filled_sketches, traces_for
 
 PAPER = PROFILES["paper"]
 PLANS2020 = PROFILES["plans2020"]
@@ -50,12 +50,8 @@ def demo_spec(index, actions, perceptions, action_conf=1.0, perception_conf=1.0)
 
 
 @pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
-    from plans_py.data.karel_dataset import generate_dataset
-
-    out = tmp_path_factory.mktemp("synth") / "ds"
-    generate_dataset(out, KarelDatasetConfig(num_train=1, num_test=40, num_val=1))
-    return out
+def dataset(karel_dataset):
+    return karel_dataset(1, 40, 1)
 
 
 @pytest.fixture(scope="module")
@@ -85,6 +81,23 @@ def test_ladders_follow_the_paper_heuristics():
     assert PLANS2020.max_iterations == 4 and PAPER.max_iterations is None
     with pytest.raises(ValueError, match="no ladder"):
         PAPER.ladder("minecraft")
+
+
+def test_profiles_bound_bodies_and_branches_as_their_constructs_files():
+    """paper: Karel bodies and branches <= 10 (karel_synthax/constructs.rkt), ViZDoom <= 3; plans2020: <= 3
+    everywhere (the original included vizdoom_synthax/constructs.rkt for both environments)."""
+
+    def bounds(profile, env):
+        return {slot.body_max if isinstance(slot, WhileSlot) else slot.branch_max
+                for sketch in profile.ladder(env) for slot in sketch.slots if not isinstance(slot, Actions)}
+
+    assert bounds(PAPER, "karel") == {10} and bounds(PAPER, "vizdoom") == {3}
+    assert bounds(PLANS2020, "karel") == bounds(PLANS2020, "vizdoom") == {3}
+    # Both kinds of slot occur in each ladder, so each bound above was really read.
+    for profile in (PAPER, PLANS2020):
+        for env in ("karel", "vizdoom"):
+            kinds = {type(slot) for sketch in profile.ladder(env) for slot in sketch.slots}
+            assert {WhileSlot, IfSlot} <= kinds
 
 
 def test_to_program_prints_demo2program_syntax_with_not():
@@ -151,50 +164,11 @@ def test_a_perception_vector_with_nothing_true():
     assert to_string(to_program(outcome.filled, KAREL)) == "DEF run m( WHILE c( frontIsClear c) w( move w) turnLeft m)"
 
 
-actions_st = st.integers(0, 4)
-
-
-@st.composite
-def filled_sketches(draw):
-    slots, fills = [], []
-    for _ in range(draw(st.integers(0, 2))):
-        block = tuple(draw(st.lists(actions_st, max_size=3)))
-        slots.append(Actions(3))
-        fills.append(BlockFill(block))
-        if draw(st.booleans()):
-            slots.append(WhileSlot(2))
-            fills.append(WhileFill(draw(st.integers(0, 4)), draw(st.booleans()),
-                                   tuple(draw(st.lists(actions_st, min_size=1, max_size=2)))))
-        else:
-            then = tuple(draw(st.lists(actions_st, max_size=2)))
-            orelse = tuple(draw(st.lists(actions_st, min_size=0 if then else 1, max_size=2)))
-            slots.append(IfSlot(2))
-            fills.append(IfFill(draw(st.integers(0, 4)), then, orelse))
-    slots.append(Actions(3))
-    fills.append(BlockFill(tuple(draw(st.lists(actions_st, min_size=1, max_size=3)))))
-    return FilledSketch(Sketch("random", tuple(slots)), tuple(fills))
-
-
-def traces_for(filled, seed, count, bound):
-    """Random perception traces and the actions the filled sketch emits on them."""
-    rng = np.random.default_rng(seed)
-    demos = []
-    for _ in range(count * 5):
-        rows = rng.random((25, 5)) < 0.6
-        out = run_filled(filled, rows, bound, 20)
-        if out is not None:
-            demos.append((out, rows[: len(out) + 1].tolist()))
-        if len(demos) == count:
-            break
-    return make_demos(demos)
-
-
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(filled_sketches(), st.integers(0, 2**31), st.sampled_from([None, 4]))
 def test_z3_finds_a_filling_that_reproduces_every_demo(filled, seed, bound):
     demos = traces_for(filled, seed, 3, bound)
-    if not demos:
-        return
+    assume(demos)  # a sketch that crashes or runs too long on every trace has no demos to fit
     outcome = Z3Backend().solve(Query(filled.sketch, demos, 5, 5, bound), 30)
     assert outcome.status == "sat"
     for demo in demos:
@@ -396,8 +370,6 @@ def test_plans2020_profile_runs_with_the_original_bounds(oracle):
         results = [solve_program(spec, backend, config) for spec in list(specs)[:8]]
     assert all(r["status"] in ("solved", "unsat") and r["profile"] == "plans2020" for r in results)
     assert sum(r["status"] == "solved" for r in results) >= 6
-    for slot in PLANS2020.ladder("karel")[-1].slots:
-        assert getattr(slot, "body_max", 3) == 3
 
 
 @settings(max_examples=40, deadline=None)
