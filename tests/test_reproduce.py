@@ -1,13 +1,26 @@
 """`plans reproduce` end to end on a tiny config, interrupted and resumed; the k-sweep, kept checkpoints
-and noisy-oracle sweep on another tiny config; `make reproduce`'s choice of configs."""
+and noisy-oracle sweep on another tiny config; `make reproduce`'s choice of configs.
+
+The end-to-end runs call the command and its stages in this process (`in_process`): they are about
+which stages run and what they produce, and a fresh interpreter importing torch for each of some 25
+stages was most of their time. That each stage is a child process, tied to its parent, is tested by
+test_a_change_to_a_finished_stage_is_refused_others_are_taken (real processes, one short stage) and by
+tests/test_reliability_processes.py."""
 
 import json
 import shutil
 import subprocess
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
+import click
 import pytest
+
+import plans_py.reproduce.stages
+from plans_py.data.dataset import Dataset
+from plans_py.dsl import KAREL, parse
+from plans_py.dsl.semantics import consistent
 
 TINY = """
 [experiment]
@@ -42,11 +55,55 @@ workers = 1
 """
 
 
-def reproduce(config, out, *extra):
-    result = subprocess.run([sys.executable, "-m", "plans_py", "reproduce", "--config", str(config), "--out", str(out),
-                             *extra], capture_output=True, text=True)
-    assert result.returncode == 0, result.stdout + result.stderr
-    return result.stdout
+def in_process(command: Sequence[str]) -> int:
+    """Run `python -m plans_py ARGS...` (a stage's command) in this process, with the exit code `plans`
+    itself would give (plans_py.cli.common.run_cli without its signal handlers)."""
+    from plans_py.cli import cli
+    from plans_py.cli.common import USER_ERRORS
+
+    assert list(command[:3]) == [sys.executable, "-m", "plans_py"], command
+    try:
+        cli.main(list(command[3:]), prog_name="plans", standalone_mode=False)
+    except click.ClickException as error:
+        error.show()
+        return error.exit_code
+    except SystemExit as error:
+        return int(error.code or 0)
+    except USER_ERRORS as error:
+        click.echo(f"Error: {error}", err=True)
+        return 1
+    return 0
+
+
+def reproduce(config, out, *extra, capsys, monkeypatch):
+    """`plans reproduce` with every stage in this process; returns what it printed."""
+    monkeypatch.setattr(plans_py.reproduce.stages, "run_child", in_process)
+    capsys.readouterr()
+    code = in_process((sys.executable, "-m", "plans_py", "reproduce", "--config", str(config), "--out", str(out),
+                       *extra))
+    output = capsys.readouterr()
+    assert code == 0, output.out + output.err
+    return output.out
+
+
+def recomputed_execution(run: Path, solutions: str) -> float:
+    """Execution accuracy (%) of one solutions file, recomputed from the dataset with the DSL interpreter
+    alone: a solved program counts when it reproduces every unseen demonstration of its program."""
+    lines = [json.loads(line) for line in (run / "solutions" / f"{solutions}.jsonl").read_text().splitlines()]
+    correct = 0
+    with Dataset(run / "dataset") as dataset:
+        for line in lines:
+            if line["status"] != "solved":
+                continue
+            program, unseen = parse(line["program"], KAREL), dataset.record(line["id"]).unseen
+            correct += all(consistent(program, KAREL, unseen.demo_actions(i), unseen.demo_perceptions(i))
+                           for i in range(len(unseen.lengths)))
+    return 100 * correct / len(lines)
+
+
+def solutions_name(cell: dict) -> str:
+    source = "oracle" if cell["source"] == "oracle" else "seed_0"
+    return f"{source}_k{cell['k']}_{cell['filter']}"
 
 
 @pytest.fixture(scope="module")
@@ -56,9 +113,9 @@ def config(tmp_path_factory):
     return path
 
 
-def test_interrupted_run_resumes_to_the_same_results(config, tmp_path):
+def test_interrupted_run_resumes_to_the_same_results(config, tmp_path, capsys, monkeypatch):
     whole = tmp_path / "whole"
-    output = reproduce(config, whole)
+    output = reproduce(config, whole, capsys=capsys, monkeypatch=monkeypatch)
     assert "paper: PLANS (none)" in output and "ours: oracle specs" in output
     report = (whole / "report.md").read_text()
     assert "91.6 ± 1.3" in report  # the paper's Karel execution accuracy beside ours
@@ -74,18 +131,30 @@ def test_interrupted_run_resumes_to_the_same_results(config, tmp_path):
     assert all(c["mean_percent"]["execution"] <= execution for c in results["cells"])
     # Every unsat network program records the demos the solver was shown (all 10 with `none`).
     assert all(n == 10 for n in results["kept_demos"]["none"].get("unsat", []))
+    # Each cell's accuracy is its solutions' execution accuracy, recomputed here from the dataset alone.
+    assert len(results["cells"]) == 3  # oracle, and the network with each of the two filters
+    for cell in results["cells"]:
+        assert cell["mean_percent"]["execution"] == pytest.approx(recomputed_execution(whole, solutions_name(cell)))
 
     resumed = tmp_path / "resumed"
-    stopped = reproduce(config, resumed, "--stop-after", "train")
+    stopped = reproduce(config, resumed, "--stop-after", "train", capsys=capsys, monkeypatch=monkeypatch)
     assert "stopped after 'train seed 0'" in stopped and not (resumed / "results.json").exists()
-    second = reproduce(config, resumed)
+    second = reproduce(config, resumed, capsys=capsys, monkeypatch=monkeypatch)
     assert "generate: done already" in second and "train seed 0: done already" in second
     assert json.loads((resumed / "results.json").read_text()) == results
 
 
+def plans_reproduce(config, out, *extra) -> str:
+    """`plans reproduce` as a user runs it: a child process, whose stages are its own children."""
+    result = subprocess.run([sys.executable, "-m", "plans_py", "reproduce", "--config", str(config), "--out", str(out),
+                             *extra], capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr
+    return result.stdout
+
+
 def test_a_change_to_a_finished_stage_is_refused_others_are_taken(config, tmp_path):
     out = tmp_path / "run"
-    reproduce(config, out, "--stop-after", "generate")
+    plans_reproduce(config, out, "--stop-after", "generate")
     other = tmp_path / "other.toml"
     other.write_text(TINY.replace("num_train = 30", "num_train = 31"))
     result = subprocess.run([sys.executable, "-m", "plans_py", "reproduce", "--config", str(other), "--out", str(out)],
@@ -93,7 +162,7 @@ def test_a_change_to_a_finished_stage_is_refused_others_are_taken(config, tmp_pa
     assert result.returncode == 1 and "stage 'generate'" in result.stderr and "[dataset] num_train" in result.stderr
     # Another seed only adds stages: the dataset made above is kept.
     other.write_text(TINY.replace("seeds = [0]", "seeds = [1]"))
-    planned = reproduce(other, out, "--dry-run")
+    planned = plans_reproduce(other, out, "--dry-run")
     assert "done  generate" in planned and "todo  train seed 1" in planned
 
 
@@ -101,11 +170,11 @@ SWEEP = TINY.replace("eval_programs = 4", "eval_programs = 4\nkeep_checkpoints =
     "k = [10]", "k = [2, 10]\nnoise = [0.01]\noracle = false")
 
 
-def test_k_sweep_kept_checkpoints_and_noise_give_their_plots(tmp_path):
+def test_k_sweep_kept_checkpoints_and_noise_give_their_plots(tmp_path, capsys, monkeypatch):
     config = tmp_path / "sweep.toml"
     config.write_text(SWEEP)
     run = tmp_path / "run"
-    reproduce(config, run)
+    reproduce(config, run, capsys=capsys, monkeypatch=monkeypatch)
     # Step 3 of 6 kept and inferred; the last step's specs are the main run's (k = 10), not inferred twice.
     assert (run / "models" / "seed_0" / "checkpoints" / "step_3.pt").exists()
     assert sorted(p.name for p in (run / "specs").glob("*.h5")) == [
