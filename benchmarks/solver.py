@@ -23,12 +23,12 @@ from plans_py.data.dataset import Dataset
 from plans_py.dsl.semantics import consistent
 from plans_py.dsl.syntax import parse
 from plans_py.dsl.vocab import vocabulary
+from plans_py.formats.specs import Specs
 from plans_py.synth.filtering import FilterConfig
 from plans_py.synth.oracle import oracle_specs
 from plans_py.synth.runner import make_backend
 from plans_py.synth.search import SearchConfig, solve_program
 from plans_py.synth.sketches import in_search_space, profile
-from plans_py.synth.specs import Specs
 
 
 def main() -> None:

@@ -9,8 +9,9 @@ import pytest
 from plans_py.data import karel_dataset
 from plans_py.data.dataset import ID_FILE, Dataset, DatasetError, split_ids
 from plans_py.data.defaults import KarelDatasetConfig
-from plans_py.data.karel_dataset import GenerationMismatch, generate_dataset
+from plans_py.data.karel_dataset import generate_dataset
 from plans_py.data.loader import IGNORE, make_example
+from plans_py.data.shards import GenerationMismatch
 from plans_py.dsl.semantics import consistent
 from plans_py.dsl.syntax import parse
 from plans_py.dsl.vocab import KAREL

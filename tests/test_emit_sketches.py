@@ -11,11 +11,11 @@ import pytest
 from click.testing import CliRunner
 
 from plans_py.cli import cli
+from plans_py.formats.specs import DemoSpec, ProgramSpec, Specs, SpecsWriter, exact_demo_spec
 from plans_py.synth.emit import program_queries
 from plans_py.synth.filtering import FilterConfig
 from plans_py.synth.rosette_backend import WORKER, RosetteBackend, encode_query, find_z3, rosette_available
 from plans_py.synth.sketches import PROFILES
-from plans_py.synth.specs import DemoSpec, ProgramSpec, Specs, SpecsWriter, exact_demo_spec
 
 LADDER = PROFILES["paper"].ladder("karel")
 

@@ -18,7 +18,7 @@ from plans_py.dsl.syntax import parse, to_ids, to_string
 from plans_py.dsl.vocab import KAREL
 from plans_py.envs.karel import KarelState, KarelWorld, perceive, rollout
 from plans_py.evaluate.metrics import SemanticOptions, evaluate_solution, evaluate_solutions, summarize
-from plans_py.evaluate.solutions import Solution, SolutionsError, SolutionsFile, read_solutions
+from plans_py.formats.solutions import Solution, SolutionsError, SolutionsFile, read_solutions
 
 
 @pytest.fixture(scope="module")

@@ -14,6 +14,7 @@ import pytest
 import torch
 
 from plans_py.data.dataset import DatasetError
+from plans_py.formats.specs import Specs
 from plans_py.neural.checkpoint import CheckpointError, check_compatible, kept_steps, load_checkpoint
 from plans_py.neural.data import Shapes, load_split
 from plans_py.neural.infer import demo_specs, infer_specs
@@ -28,7 +29,6 @@ from plans_py.neural.train import (
     to_device,
     train,
 )
-from plans_py.synth.specs import Specs
 
 ROOT = Path(__file__).resolve().parents[1]
 K = 3

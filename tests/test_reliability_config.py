@@ -12,9 +12,9 @@ import pytest
 
 from plans_py.cli import main
 from plans_py.data.dataset import Dataset, DatasetError
+from plans_py.formats.specs import Specs, SpecsError
 from plans_py.reproduce.config import ConfigError, load_config
 from plans_py.reproduce.stages import prepare_run_dir, stages
-from plans_py.synth.specs import Specs, SpecsError
 
 # An oracle-only experiment: no network, so its stages are generate, infer, solve and evaluate.
 ORACLE = """

@@ -16,11 +16,11 @@ from plans_py.cli.common import USER_ERRORS
 from plans_py.data.dataset import Dataset, DatasetError
 from plans_py.data.defaults import KarelDatasetConfig
 from plans_py.data.karel_dataset import generate_dataset
+from plans_py.formats.specs import Specs, SpecsError
 from plans_py.guards import OutputError, check_output, check_run_dir, file_kind
 from plans_py.identity import dataset_identity
 from plans_py.synth.oracle import oracle_specs
 from plans_py.synth.runner import read_done, run_solve
-from plans_py.synth.specs import Specs, SpecsError
 
 
 def invoke(*args):

@@ -15,13 +15,13 @@ import pytest
 
 from plans_py.data.defaults import KarelDatasetConfig
 from plans_py.dsl.vocab import vocabulary
+from plans_py.formats.specs import Specs
 from plans_py.locks import OutputLocked, exclusive_lock, lock_path
 from plans_py.synth.filtering import FilterConfig
 from plans_py.synth.oracle import oracle_specs
 from plans_py.synth.runner import run_solve, worker_count
 from plans_py.synth.search import SearchConfig, solve_program
 from plans_py.synth.sketches import profile
-from plans_py.synth.specs import Specs
 
 PLANS = [sys.executable, "-m", "plans_py"]
 ENV = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")}

@@ -91,9 +91,9 @@ def test_missing_racket_says_how_to_install(monkeypatch):
 
 
 def test_solve_program_with_rosette_checks_with_the_dsl(rosette):
+    from plans_py.formats.specs import DemoSpec, ProgramSpec
     from plans_py.synth.filtering import FilterConfig
     from plans_py.synth.search import SearchConfig, solve_program
-    from plans_py.synth.specs import DemoSpec, ProgramSpec
 
     demos = random_demos(9, 4)
     spec = ProgramSpec("p", tuple(

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from plans_py.data.dataset import Dataset
 from plans_py.dsl import KAREL, parse, to_string
 from plans_py.dsl.semantics import consistent
+from plans_py.formats.specs import DemoSpec, ProgramSpec, Specs
 from plans_py.synth.backend import Query, make_demos
 from plans_py.synth.filtering import FilterConfig, filter_steps, keep_count
 from plans_py.synth.oracle import oracle_specs
@@ -33,7 +34,6 @@ from plans_py.synth.sketches import (
     run_filled,
     to_program,
 )
-from plans_py.synth.specs import DemoSpec, ProgramSpec, Specs
 from plans_py.synth.z3_backend import Z3Backend
 from strategies import filled_sketches, traces_for
 

@@ -41,7 +41,6 @@ from plans_py.data.shards import (
     COMPRESSION,
     PARTIAL_DIR,
     Candidate,
-    GenerationMismatch,  # noqa: F401 (raised here through shards; tests import it from this module)
     config_diffs,
     finished_mismatch,
     merge_shards,

@@ -15,11 +15,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from plans_py.files import write_text_atomic
+from plans_py.formats.specs import ProgramSpec
 from plans_py.synth.backend import Query, make_demos
 from plans_py.synth.filtering import FilterConfig, filter_steps
 from plans_py.synth.rosette_backend import WORKER, encode_query
 from plans_py.synth.sketches import Profile
-from plans_py.synth.specs import ProgramSpec
 
 
 @dataclass(frozen=True)
@@ -82,7 +82,7 @@ def emit_sketches(specs_path: str | Path, out_dir: str | Path, profile: Profile,
     """Write every query of every program of `specs_path` under `out_dir`; returns the number of files.
     Each file is written atomically; the specs are only read."""
     from plans_py.dsl.vocab import vocabulary
-    from plans_py.synth.specs import Specs
+    from plans_py.formats.specs import Specs
 
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
