@@ -16,7 +16,6 @@ a field "schema" of another value is refused.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -24,6 +23,7 @@ from typing import Any
 import h5py
 
 from plans_py.files import write_json_atomic, write_text_atomic
+from plans_py.formats.json_files import check_version, read_json_object
 
 SCHEMA = "plans-dataset/1"
 DATA_FILE = "data.hdf5"
@@ -58,14 +58,8 @@ def read_generation_info(out_dir: Path) -> dict[str, Any] | None:
     path = Path(out_dir) / GENERATION_INFO
     if not path.is_file():
         return None
-    try:
-        value = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise DatasetError(f"{path}: not valid JSON; expected the generation record of `plans generate`") from None
-    if not isinstance(value, dict):
-        raise DatasetError(f"{path}: expected a JSON object, got {type(value).__name__}")
-    if value.get("schema", SCHEMA) != SCHEMA:
-        raise DatasetError(f"{path}: field 'schema' is {value['schema']!r}; expected {SCHEMA!r} (or absent)")
+    value = read_json_object(path, DatasetError, "the generation record of `plans generate`")
+    check_version(value, path, "schema", SCHEMA, DatasetError)
     return value
 
 

@@ -11,11 +11,11 @@ another value is refused, so that a later version can be told apart by adding it
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 from plans_py.files import write_json_atomic
+from plans_py.formats.json_files import check_version, read_json_object
 
 SCHEMA = "plans-results/1"
 KEYS = ("provenance", "summary", "programs")
@@ -38,14 +38,8 @@ def read_results(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise ResultsError(f"{path}: no such results file (written by `plans evaluate`)")
-    try:
-        value = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise ResultsError(f"{path}: not valid JSON; expected the results of `plans evaluate`") from None
-    if not isinstance(value, dict):
-        raise ResultsError(f"{path}: expected a JSON object, got {type(value).__name__}")
-    if value.get("schema", SCHEMA) != SCHEMA:
-        raise ResultsError(f"{path}: field 'schema' is {value['schema']!r}; expected {SCHEMA!r} (or absent)")
+    value = read_json_object(path, ResultsError, "the results of `plans evaluate`")
+    check_version(value, path, "schema", SCHEMA, ResultsError)
     for key in KEYS:
         if key not in value:
             raise ResultsError(f"{path}: field {key!r} is missing; expected {', '.join(KEYS)}")

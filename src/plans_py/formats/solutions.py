@@ -23,6 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from plans_py.formats.json_files import read_json_object
+
 SCHEMA = "plans-solutions/1"
 RESULT_KEYS = (
     "id", "status", "program", "sketch", "ladder_step", "filter_step", "filter_value", "kept_demos",
@@ -145,11 +147,8 @@ def recorded_dataset_identity(path: str | Path) -> str | None:
     meta = meta_path(path)
     if not meta.is_file():
         return None
-    try:
-        value = json.loads(meta.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise SolutionsError(f"{meta}: not valid JSON; expected the meta file of `plans solve`") from None
-    identity = value.get("dataset_identity") if isinstance(value, dict) else None
+    value = read_json_object(meta, SolutionsError, "the meta file of `plans solve`")
+    identity = value.get("dataset_identity")
     if identity is not None and not isinstance(identity, str):
         raise SolutionsError(f"{meta}: field 'dataset_identity' must be a string, got {identity!r}")
     return identity

@@ -41,6 +41,7 @@ import numpy as np
 
 from plans_py.dsl.vocab import VOCABULARIES
 from plans_py.files import write_json_atomic
+from plans_py.formats.json_files import check_version, read_json_object
 
 FORMAT = "plans-specs/1"
 SUMMARY_FORMAT = "plans-specs-summary/1"
@@ -273,13 +274,6 @@ def read_summary(specs_path: str | Path) -> dict:
     path = summary_path(specs_path)
     if not path.is_file():
         raise SpecsError(f"{path}: no such specs summary (written by `plans infer` beside {specs_path})")
-    try:
-        value = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise SpecsError(f"{path}: not valid JSON; expected the summary of `plans infer`") from None
-    if not isinstance(value, dict):
-        raise SpecsError(f"{path}: expected a JSON object, got {type(value).__name__}")
-    declared = value.get("format", SUMMARY_FORMAT)
-    if declared != SUMMARY_FORMAT:
-        raise SpecsError(f"{path}: field 'format' is {declared!r}, expected {SUMMARY_FORMAT!r} (or absent)")
+    value = read_json_object(path, SpecsError, "the summary of `plans infer`")
+    check_version(value, path, "format", SUMMARY_FORMAT, SpecsError)
     return value
