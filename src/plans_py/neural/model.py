@@ -221,7 +221,16 @@ class AttentionDecoder(nn.Module):
         return (h, c, attention), attention
 
 
-class PlansModel(nn.Module):
+class SpecModel(nn.Module):
+    """What every spec-inference network shares: `losses()`, the training loss of `forward` with targets."""
+
+    def losses(self, frames, lengths, action_targets, perception_targets) -> Losses:
+        losses = self(frames, lengths, Targets(action_targets, perception_targets))[1]
+        assert losses is not None
+        return losses
+
+
+class PlansModel(SpecModel):
     arch = "plans"
 
     def __init__(self, shapes: Shapes, hidden: int = HIDDEN) -> None:
@@ -304,11 +313,6 @@ class PlansModel(nn.Module):
         p_loss, p_acc = perception_loss(p_logits, perception_targets)
         return Logits(a_logits, p_logits), Losses(a_loss + p_loss, a_loss, p_loss, a_acc, p_acc)
 
-    def losses(self, frames, lengths, action_targets, perception_targets) -> Losses:
-        losses = self(frames, lengths, Targets(action_targets, perception_targets))[1]
-        assert losses is not None
-        return losses
-
     @torch.no_grad()
     def decode(self, frames: torch.Tensor, lengths: torch.Tensor) -> Prediction:
         return self._greedy(frames, lengths)[0]
@@ -361,7 +365,7 @@ def head(inputs: int, outputs: int) -> nn.Sequential:
     )
 
 
-class AlignedModel(nn.Module):
+class AlignedModel(SpecModel):
     arch = "aligned"
 
     def __init__(self, shapes: Shapes) -> None:
@@ -405,11 +409,6 @@ class AlignedModel(nn.Module):
         a_loss, a_acc = action_loss(action_logits, action_targets)
         p_loss, p_acc = perception_loss(perception_logits, targets.perceptions[:, :steps])
         return logits, Losses(a_loss + p_loss, a_loss, p_loss, a_acc, p_acc)
-
-    def losses(self, frames, lengths, action_targets, perception_targets) -> Losses:
-        losses = self(frames, lengths, Targets(action_targets, perception_targets))[1]
-        assert losses is not None
-        return losses
 
     @torch.no_grad()
     def decode(self, frames: torch.Tensor, lengths: torch.Tensor) -> Prediction:

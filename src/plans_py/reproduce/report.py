@@ -244,15 +244,9 @@ def plot_execution_vs_k(config: ExperimentConfig, cells: list[Cell], path: Path)
     fig, ax = plt.subplots(figsize=(6, 4))
     for label, style, ks, values in k_curves(config, cells):
         ax.plot(ks, values, style, alpha=0.6 if label.startswith("paper") else 1.0, label=label)
-    ax.set_title(f"{config.env}: execution accuracy against k")
-    ax.set_xlabel("observed demonstrations k")
-    ax.set_ylabel("execution accuracy (%)")
-    ax.set_ylim(0, 100)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _axes(ax, f"{config.env}: execution accuracy against k", "observed demonstrations k", "execution accuracy (%)",
+          ylim=(0, 100), legend=7)
+    _save(plt, fig, path)
 
 
 def plot_histograms(data: dict[str, list[float]], xlabel: str, title: str, path: Path, log: bool = False) -> None:
@@ -276,9 +270,7 @@ def plot_histograms(data: dict[str, list[float]], xlabel: str, title: str, path:
     ax.set_xlabel(xlabel)
     ax.set_ylabel("programs")
     ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(plt, fig, path)
 
 
 def plot_kept_demos(kept: dict[str, dict[str, list[int]]], k: int, path: Path) -> None:
@@ -304,9 +296,7 @@ def plot_kept_demos(kept: dict[str, dict[str, list[int]]], k: int, path: Path) -
         ax.set_xlim(-0.5, k + 0.5)
         ax.set_xlabel("demonstrations given to the solver")
     axes[0][0].set_ylabel("programs")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(plt, fig, path)
 
 
 def plot_execution_vs_quality(config: ExperimentConfig, points: list[QualityPoint], path: Path) -> None:
@@ -328,15 +318,9 @@ def plot_execution_vs_quality(config: ExperimentConfig, points: list[QualityPoin
                 ax.plot([m[0] for m in mine], [m[1] for m in mine], "-o", label=filter_mode)
         if ax.lines:
             ax.legend(fontsize=8)
-        ax.set_title(f"{config.env}: {title}")
-        ax.set_xlabel("demonstrations exactly right (%)")
-        ax.set_ylabel("execution accuracy (%)")
-        ax.set_xlim(0, 100)
-        ax.set_ylim(0, 100)
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+        _axes(ax, f"{config.env}: {title}", "demonstrations exactly right (%)", "execution accuracy (%)",
+              xlim=(0, 100), ylim=(0, 100))
+    _save(plt, fig, path)
 
 
 def plot_calibration(config: ExperimentConfig, calibrated: dict[str, dict[str, Any]], path: Path) -> None:
@@ -357,16 +341,9 @@ def plot_calibration(config: ExperimentConfig, calibrated: dict[str, dict[str, A
                     xs.append((edges[i] + edges[i + 1]) / 2)
                     ys.append(right / tokens)
             ax.plot(xs, ys, "-o", label=f"{name} (step {data.get('checkpoint_step')})")
-        ax.set_title(f"{config.env}: {kind} tokens")
-        ax.set_xlabel("confidence (bin middle)")
-        ax.set_ylabel("fraction right (dataset ground truth)")
-        ax.set_xlim(0, 1.02)
-        ax.set_ylim(0, 1.02)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+        _axes(ax, f"{config.env}: {kind} tokens", "confidence (bin middle)", "fraction right (dataset ground truth)",
+              xlim=(0, 1.02), ylim=(0, 1.02), legend=7)
+    _save(plt, fig, path)
 
 
 # A difference of execution accuracy below this (percentage points) is reported as no difference.
@@ -522,3 +499,24 @@ def summary_table(run_dir: Path) -> str:
         mean, std = cell["mean_percent"], cell["std_percent"]
         lines.append(f"| {label} | {cell['k']} | " + " | ".join(_fmt(mean[m], std[m]) for m in METRICS) + " |")
     return "\n".join(lines)
+
+
+def _axes(ax, title: str, xlabel: str, ylabel: str, xlim=None, ylim=None, legend: int | None = None) -> None:
+    """The set-up every plot of the report shares: title, labels, limits, a light grid, a small legend."""
+    ax.set_title(title)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    if xlim is not None:
+        ax.set_xlim(*xlim)
+    if ylim is not None:
+        ax.set_ylim(*ylim)
+    ax.grid(alpha=0.3)
+    if legend is not None:
+        ax.legend(fontsize=legend)
+
+
+def _save(plt, fig, path: Path) -> None:
+    """Every plot of the report is written the same way, and its figure closed (no leak over plots)."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -71,27 +71,11 @@ class _Text:
 
     @staticmethod
     def and_(*parts):
-        terms = []
-        for part in parts:
-            if part is False:
-                return False
-            if part is not True:
-                terms.append(part)
-        if not terms:
-            return True
-        return terms[0] if len(terms) == 1 else f"(and {' '.join(terms)})"
+        return _junction("and", parts, absorbing=False)
 
     @staticmethod
     def or_(parts):
-        terms = []
-        for part in parts:
-            if part is True:
-                return True
-            if part is not False:
-                terms.append(part)
-        if not terms:
-            return False
-        return terms[0] if len(terms) == 1 else f"(or {' '.join(terms)})"
+        return _junction("or", parts, absorbing=True)
 
     @staticmethod
     def not_(a):
@@ -289,3 +273,17 @@ class Z3Backend:
 
     def close(self) -> None:
         pass
+
+
+def _junction(operator: str, parts, absorbing: bool):
+    """`(and ...)` / `(or ...)` of SMT-LIB terms with Python booleans folded in: `absorbing` (False for
+    and, True for or) decides the whole, its negation drops out, no term left gives the negation."""
+    terms = []
+    for part in parts:
+        if part is absorbing:
+            return absorbing
+        if part is not (not absorbing):
+            terms.append(part)
+    if not terms:
+        return not absorbing
+    return terms[0] if len(terms) == 1 else f"({operator} {' '.join(terms)})"
