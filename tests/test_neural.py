@@ -303,3 +303,14 @@ def test_a_split_too_large_for_memory_is_read_per_batch(dataset, tmp_path, monke
     a, b = load_checkpoint(tmp_path / "lazy"), load_checkpoint(tmp_path / "memory")
     for name, tensor in a["model"].items():
         assert torch.equal(tensor, b["model"][name]), name
+
+
+def test_frames_limit_is_half_the_available_memory_unless_fixed(tmp_path, monkeypatch):
+    from plans_py.neural import data
+
+    meminfo = tmp_path / "meminfo"
+    meminfo.write_text("MemTotal:       24000000 kB\nMemAvailable:   20000000 kB\n")
+    assert data.frames_limit(meminfo) == 20000000 * 1024 // 2
+    assert data.frames_limit(tmp_path / "absent") == data.FALLBACK_FRAMES_LIMIT
+    monkeypatch.setattr("plans_py.neural.data.IN_MEMORY_FRAMES_LIMIT", 1000)
+    assert data.frames_limit(meminfo) == 1000

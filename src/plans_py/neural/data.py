@@ -2,8 +2,8 @@
 
 Reading HDF5 for every training step is slow, so a split is read once (via `data.loader`, which
 applies the end-token fix) into a few numpy arrays. Frames keep their stored dtype (Karel: bool
-grids, ViZDoom: int16 pixels) to stay small and are cast to float32 per batch. A split whose frames
-would not fit in IN_MEMORY_FRAMES_LIMIT bytes (the paper's ViZDoom sets: 80,000 programs x 25 demos
+grids, ViZDoom: uint8 or int16 pixels) to stay small and are cast to float32 per batch. A split whose
+frames would not fit in `frames_limit()` bytes (the paper's ViZDoom sets: 80,000 programs x 25 demos
 of 80x80 pictures) keeps only its lengths and targets in memory and reads the frames of each batch
 from the file (`LazyFrames`).
 """
@@ -19,8 +19,26 @@ import numpy as np
 from plans_py.data.dataset import Dataset, DatasetError
 from plans_py.data.loader import IGNORE, make_example
 
-# Frames of one split above this many bytes (as held: Karel bit-packed, ViZDoom int16) are read per batch.
-IN_MEMORY_FRAMES_LIMIT = 4 * 2**30
+# Frames of one split above this many bytes (as held: Karel bit-packed, ViZDoom in the stored dtype) are
+# read per batch. None: half of the memory available when the split is loaded (MemAvailable of
+# /proc/meminfo), or FALLBACK_FRAMES_LIMIT where that is unknown. Reading per batch costs ViZDoom about
+# 65 ms per program (h5py decompressing small gzip chunks), as much as a training step of `paired` for a
+# batch of 8 programs, so frames are held whenever the machine has the room.
+IN_MEMORY_FRAMES_LIMIT: int | None = None
+FALLBACK_FRAMES_LIMIT = 4 * 2**30
+
+
+def frames_limit(meminfo: Path = Path("/proc/meminfo")) -> int:
+    """Bytes of frames one split may hold in memory (see IN_MEMORY_FRAMES_LIMIT)."""
+    if IN_MEMORY_FRAMES_LIMIT is not None:
+        return IN_MEMORY_FRAMES_LIMIT
+    try:
+        for line in meminfo.read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024 // 2  # the field is in kB
+    except (OSError, ValueError, IndexError):
+        pass
+    return FALLBACK_FRAMES_LIMIT
 
 
 @dataclass(frozen=True)
@@ -132,8 +150,8 @@ def load_split(
 ) -> SplitArrays:
     """Read `split` (its first `limit` programs, all if None) with k seen demos each (all if None).
 
-    `lazy` (default: only when the frames would take more than IN_MEMORY_FRAMES_LIMIT bytes) leaves
-    the frames in the file, to be read per batch."""
+    `lazy` (default: only when the frames would take more than `frames_limit()` bytes) leaves the
+    frames in the file, to be read per batch."""
     with Dataset(dataset_dir) as dataset:
         shapes = dataset_shapes(dataset)
         ids = dataset.split(split)[:limit] if limit is not None else dataset.split(split)
@@ -145,7 +163,7 @@ def load_split(
         n, t, p = len(ids), shapes.max_len, shapes.num_perceptions
         dtype = dataset.file[ids[0]]["s_h"].dtype
         if lazy is None:
-            lazy = frames_bytes(n, k, shapes, dtype) > IN_MEMORY_FRAMES_LIMIT
+            lazy = frames_bytes(n, k, shapes, dtype) > frames_limit()
         states: np.ndarray | None = None
         lengths = np.zeros((n, k), dtype=np.int64)
         actions = np.full((n, k, t), IGNORE, dtype=np.int8)
