@@ -1,6 +1,6 @@
 """Fingerprints of every result file of a tiny end-to-end run, to show that a refactor changed no output.
 
-    PYTHONPATH=src python benchmarks/result_hashes.py OUT_DIR [--backend z3|rosette] > hashes.txt
+    OMP_NUM_THREADS=1 PYTHONPATH=src python benchmarks/result_hashes.py OUT_DIR [--backend z3|rosette] > hashes.txt
 
 Runs `plans reproduce` on a tiny Karel config (30 training programs, 6 training steps, the none and
 dynamic filters) into OUT_DIR, then prints one line per file: its path in OUT_DIR and the SHA-256 of its
