@@ -72,7 +72,11 @@ def _untimed(value):
     if isinstance(value, dict):
         return {key: _untimed(item) for key, item in value.items() if not _is_run_key(key)}
     if isinstance(value, list):
-        return [_untimed(item) for item in value]
+        items = [_untimed(item) for item in value]
+        # Per-program records come in the order parallel workers finished them: not a result.
+        if items and all(isinstance(item, dict) and "id" in item for item in items):
+            items.sort(key=lambda item: str(item["id"]))
+        return items
     if isinstance(value, str) and value.startswith("{"):
         try:
             return _untimed(json.loads(value))
@@ -138,8 +142,8 @@ def fingerprint(path: Path, root: Path) -> str:
     if path.suffix == ".json":
         data = json.dumps(_untimed(json.loads(path.read_bytes())), sort_keys=True).encode()
     elif path.suffix == ".jsonl":
-        lines = [json.dumps(_untimed(json.loads(line)), sort_keys=True) for line in path.read_text().splitlines()
-                 if line.strip()]
+        lines = sorted(json.dumps(_untimed(json.loads(line)), sort_keys=True)
+                       for line in path.read_text().splitlines() if line.strip())  # finishing order: not a result
         data = "\n".join(lines).encode()
     elif path.suffix in (".h5", ".hdf5"):
         data = _hdf5_bytes(path)
