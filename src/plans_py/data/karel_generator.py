@@ -4,8 +4,9 @@ Three independent `RandomState(seed)` streams, consumed in the original order:
 
 * programs (`generator.py`'s DSL object): one random program per attempt;
 * seen initial states (`generator.py`'s state generator): up to 100 trials per attempted program;
-* unseen initial states (`append_demonstration.py`, a fresh RNG with the same seed, quirk Q9): drawn
-  for accepted programs in id order until 5 valid demonstrations are found, no trial limit.
+* unseen initial states (`append_demonstration.py`, a fresh RNG with the same seed: docs/datasets.md,
+  "Quirks of the original"): drawn for accepted programs in id order until 5 valid demonstrations are
+  found, no trial limit.
 
 The original ran the unseen pass as a second script over the finished file; since that stream is
 used only by accepted programs in id order, drawing it right after each acceptance gives the same
