@@ -22,8 +22,8 @@ from plans_py.data.loader import IGNORE, make_example
 # Frames of one split above this many bytes (as held: Karel bit-packed, ViZDoom in the stored dtype) are
 # read per batch. None: half of the memory available when the split is loaded (MemAvailable of
 # /proc/meminfo), or FALLBACK_FRAMES_LIMIT where that is unknown. Reading per batch costs ViZDoom about
-# 65 ms per program (h5py decompressing small gzip chunks), as much as a training step of `paired` for a
-# batch of 8 programs, so frames are held whenever the machine has the room.
+# 70 ms per program (h5py decompressing small gzip chunks; benchmarks/frame_reading.py), close to half
+# a `paired` training step for a batch of 8 programs, so frames are held whenever the machine has room.
 IN_MEMORY_FRAMES_LIMIT: int | None = None
 FALLBACK_FRAMES_LIMIT = 4 * 2**30
 
