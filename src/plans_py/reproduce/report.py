@@ -464,6 +464,12 @@ def write_report(config: ExperimentConfig, run_dir: Path, timing: dict[str, Any]
     for label, value in sorted(timing.get("mean_longest_call_s", {}).items()):
         lines.append(f"| mean longest solver call ({label}) | {_fmt_seconds(value)} | "
                      f"{paper_timing.get('longest_solver_call_s', '-')} s |")
+    reused = timing.get("reused", {})
+    if reused:
+        lines += ["", "Copied from another run (`plans reproduce --reuse-from`, made there with the same config "
+                  "values; the times are that run's): "
+                  + "; ".join(f"{name} from `{record['from']}` ({_fmt_seconds(record.get('seconds_there'))})"
+                              for name, record in sorted(reused.items())) + "."]
     lines += ["", "## Plots", "",
               "![Execution accuracy against k](plots/execution_vs_k.png)", "",
               "Execution accuracy against the number of observed demonstrations (k = "

@@ -30,7 +30,10 @@ def record_stage(layout: RunLayout, timing: dict[str, Any], name: str, seconds: 
 def derived_timing(config: ExperimentConfig, layout: RunLayout, timing: dict[str, Any]) -> dict[str, Any]:
     """Per-model training time, per-program inference time, mean longest solver call per filter."""
     stages_s = timing["stages_s"]
-    train = [stages_s[f"train seed {s}"] for s in config.seeds if f"train seed {s}" in stages_s]
+    # A network copied from another run (--reuse-from) counts with the time it took to train there.
+    reused = {name: record.get("seconds_there") for name, record in timing.get("reused", {}).items()}
+    train = [stages_s.get(f"train seed {s}", reused.get(f"train seed {s}")) for s in config.seeds]
+    train = [seconds for seconds in train if seconds is not None]
     infer = []
     for seed in config.seeds:
         for k in config.infer_k:
