@@ -22,6 +22,7 @@ from plans_py.neural.data import Shapes, load_split
 from plans_py.neural.metrics import CALIBRATION_EDGES, calibration_counts, exact_demos
 from plans_py.neural.model import Prediction, build_model
 from plans_py.neural.train import autocast, resolve_device, to_device
+from plans_py.neural.tta import check_tta, decode
 from plans_py.provenance import provenance
 
 
@@ -57,12 +58,14 @@ def demo_specs(prediction: Prediction, row: int, k: int) -> tuple[list[DemoSpec]
 def infer_specs(
     dataset_dir: Path, run_dir: Path, out: Path, split: str = "test", k: int | None = None, batch_size: int = 32,
     device: str = "cpu", progress: Callable[[int, int], None] | None = None, step: int | None = None,
+    tta: str = "none",
 ) -> dict:
     """Decode the first k seen demos of every program of `split` into `out` (specs.h5); return a summary,
     with the confidence calibration of the specs' tokens against the dataset's ground truth.
 
     k defaults to the k the network was trained with (capped by what the dataset stores); `step` takes
-    the checkpoint kept at that step (checkpoints/step_N.pt) instead of the last one."""
+    the checkpoint kept at that step (checkpoints/step_N.pt) instead of the last one; `tta` "mirror" reads
+    every ViZDoom demonstration mirrored as well and decodes the average (neural/tta.py)."""
     torch_device = resolve_device(device)
     state = load_checkpoint(run_dir, step=step)
     checkpoint_file = Path(run_dir) / CHECKPOINT if step is None else kept_path(run_dir, step)
@@ -70,10 +73,11 @@ def infer_specs(
         k = int(state["config"]["k"])
     data = load_split(dataset_dir, split, k=k)
     check_compatible(checkpoint_file, state, data.shapes)
-    model = model_from_checkpoint(checkpoint_file, state, torch_device)
     arch = state["arch"]
+    check_tta(tta, data.shapes.env, arch)
+    model = model_from_checkpoint(checkpoint_file, state, torch_device)
     meta = provenance("plans infer", dataset=str(dataset_dir), run=str(run_dir), split=split, k=k,
-                      checkpoint_step=int(state["step"]), arch=arch)
+                      checkpoint_step=int(state["step"]), arch=arch, tta=tta)
     exact_demo_count = exact_program_count = dropped_total = 0
     calibration = {name: {"tokens": [0] * (len(CALIBRATION_EDGES) - 1), "correct": [0] * (len(CALIBRATION_EDGES) - 1)}
                    for name in ("action", "perception")}
@@ -85,7 +89,7 @@ def infer_specs(
             rows = np.arange(begin, min(begin + batch_size, len(data)))
             frames, lengths, actions, percepts = to_device(data, rows, torch_device)
             with torch.no_grad(), autocast(torch_device):
-                prediction = model.decode(frames, lengths)
+                prediction = decode(model, frames, lengths, tta)
             exact = exact_demos(prediction, lengths, actions, percepts).view(len(rows), k).cpu()
             exact_demo_count += int(exact.sum())
             exact_program_count += int(exact.all(dim=1).sum())
@@ -105,6 +109,6 @@ def infer_specs(
         "exact_demo_fraction": exact_demo_count / (programs * k),
         "exact_program_fraction": exact_program_count / programs,
         "seconds_per_program": seconds / programs, "arch": arch, "k": k, "split": split, "out": str(out),
-        "checkpoint_step": int(state["step"]),
+        "checkpoint_step": int(state["step"]), "tta": tta,
         "calibration": {"edges": list(CALIBRATION_EDGES), **calibration},
     }

@@ -412,9 +412,15 @@ class AlignedModel(SpecModel):
 
     @torch.no_grad()
     def decode(self, frames: torch.Tensor, lengths: torch.Tensor) -> Prediction:
-        n, max_len, p = frames.shape[0], self.shapes.max_len, self.shapes.num_perceptions
         steps, action_logits, perception_logits = self._logits(frames, lengths)
-        device = frames.device
+        return self.decode_logits(lengths, steps, action_logits, perception_logits)
+
+    def decode_logits(self, lengths: torch.Tensor, steps: int, action_logits: torch.Tensor,
+                      perception_logits: torch.Tensor) -> Prediction:
+        """The greedy Prediction read off `_logits`' output (or any scores of that shape: neural/tta.py
+        averages two views' probabilities and passes their logarithms)."""
+        n, max_len, p = lengths.shape[0], self.shapes.max_len, self.shapes.num_perceptions
+        device = lengths.device
         actions = torch.zeros(n, max_len, dtype=torch.long, device=device)
         action_conf = torch.zeros(n, max_len, device=device)
         choice, conf = softmax_choice(action_logits)

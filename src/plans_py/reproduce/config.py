@@ -63,6 +63,7 @@ class ExperimentConfig:
     infer_split: str = "test"
     infer_k: tuple[int, ...] = (10,)
     infer_batch_size: int = 32
+    infer_tta: str = "none"  # test-time augmentation of the network's inference (neural/tta.py)
     oracle: bool = True
     noise: tuple[float, ...] = ()  # --oracle --noise p specs, solved with every filter (docs/specs.md)
     filters: tuple[str, ...] = FILTERS
@@ -97,7 +98,7 @@ _TABLES = {
     "experiment": ("name", "env", "seeds", "device"),
     "dataset": None,  # keys depend on the env: plans_py.data.dataset_config
     "train": None,  # plans_py.neural.train.train_table_values
-    "infer": ("split", "k", "batch_size", "oracle", "noise"),
+    "infer": ("split", "k", "batch_size", "oracle", "noise", "tta"),
     "solve": ("filters", "backend", "profile", "variants", "timeout", "workers"),
     "prior": ("kind",),
     "executor": ("kind", "address", "cpus_per_task"),
@@ -159,8 +160,15 @@ def load_config(path: str | Path) -> ExperimentConfig:
         raise ConfigError(f"{path}: [experiment] seeds = [] trains no network, so [infer] oracle must be true")
     dataset_config(tables["dataset"], env)  # the generate stage's checks, now rather than at that stage
     from plans_py.neural.train import train_table_values  # imports torch: only once the cheap checks passed
+    from plans_py.neural.tta import TTA_MODES, check_tta
 
     train_values = train_table_values(tables["train"])
+    tta = expect_choice(infer, "tta", TTA_MODES, "none")
+    try:
+        if seeds:
+            check_tta(tta, "vizdoom" if env.startswith("vizdoom") else env, train_values.get("arch") or "plans")
+    except ValueError as error:
+        raise ConfigError(f"{infer.where('tta')}: {error}") from None
     executor = tables["executor"]
     try:
         executor_spec = ExecutorSpec(expect_choice(executor, "kind", EXECUTORS, "local"),
@@ -178,6 +186,7 @@ def load_config(path: str | Path) -> ExperimentConfig:
         infer_split=expect_choice(infer, "split", SPLITS, "test"),
         infer_k=tuple(expect_int_list(infer, "k", [10], minimum=1, scalar_ok=True, empty_ok=False)),
         infer_batch_size=expect_int(infer, "batch_size", 32, minimum=1),
+        infer_tta=tta,
         oracle=oracle,
         noise=tuple(expect_probability_list(infer, "noise")),
         filters=tuple(expect_choice_list(solve, "filters", FILTERS, list(FILTERS))),

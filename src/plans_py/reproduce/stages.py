@@ -175,6 +175,10 @@ def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -
                                                                                                *command)
         out.append(Stage(f"train seed {seed}", model, launch, _train_complete(model, steps), trained[seed]))
     inferred: dict[str, dict[str, object]] = {}
+    # Test-time augmentation is a setting of the network's specs only when used, so that runs made
+    # before it existed keep their recorded settings.
+    tta = [] if config.infer_tta == "none" else ["--tta", config.infer_tta]
+    tta_setting = {} if config.infer_tta == "none" else {"[infer] tta": config.infer_tta}
     for k in config.infer_k:
         common = ["--split", config.infer_split, "--k", str(k)]
         if config.oracle:
@@ -187,9 +191,9 @@ def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -
             specs = layout.specs(f"seed_{seed}_k{k}")
             model = layout.model(seed)
             command = ["infer", str(dataset), str(model), *common, "--batch-size", str(config.infer_batch_size),
-                       "--device", config.device, "--out", str(specs)]
+                       "--device", config.device, *tta, "--out", str(specs)]
             inferred[f"seed_{seed}_k{k}"] = {**trained[seed], "[infer] split": config.infer_split,
-                                             "[infer] batch_size": config.infer_batch_size, "k": k}
+                                             "[infer] batch_size": config.infer_batch_size, "k": k, **tta_setting}
             out.append(Stage(f"infer seed {seed} k={k}", specs, plans_command(*command), specs.exists,
                              inferred[f"seed_{seed}_k{k}"]))
     common = ["--split", config.infer_split, "--k", str(config.quality_k)]
@@ -200,9 +204,11 @@ def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -
                 continue  # the last checkpoint: the main run's specs
             specs = layout.specs(name)
             command = ["infer", str(dataset), str(layout.model(seed)), "--step", str(step), *common,
-                       "--batch-size", str(config.infer_batch_size), "--device", config.device, "--out", str(specs)]
+                       "--batch-size", str(config.infer_batch_size), "--device", config.device, *tta,
+                       "--out", str(specs)]
             inferred[name] = {**trained[seed], "[infer] split": config.infer_split,
-                              "[infer] batch_size": config.infer_batch_size, "k": config.quality_k, "step": step}
+                              "[infer] batch_size": config.infer_batch_size, "k": config.quality_k, "step": step,
+                              **tta_setting}
             out.append(Stage(f"infer seed {seed} step {step}", specs, plans_command(*command), specs.exists,
                              inferred[name]))
     for p in config.noise:

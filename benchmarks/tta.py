@@ -1,0 +1,90 @@
+"""Test-time augmentation side by side: one trained ViZDoom network's specs read once and read twice
+(as recorded and mirrored, `plans infer --tta mirror`), and what each filter makes of them.
+
+    python benchmarks/tta.py DATASET RUN OUT [--k 25] [--split test] [--filters none,static,dynamic]
+                             [--backend rosette|z3] [--workers 2] [--timeout 30] [--no-solve]
+
+RUN is a `plans train` directory (aligned or paired). Both inferences run one after the other in this
+process tree, so their times compare; then, unless --no-solve, each specs file is solved with every
+filter (`plans solve --profile paper`) and evaluated. Prints one markdown table: demos and programs
+exactly right, the action and perception token accuracy (from the calibration counts, against the
+dataset's ground truth), inference seconds per program, and per filter execution / program /
+sequence accuracy. Everything lands in OUT and every step resumes (a finished step's time is then
+read back from its summary, a solve's as "-").
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+def plans(*args: str) -> float:
+    """Run one `plans` command; its wall seconds."""
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "plans_py", *args], check=True)
+    return time.perf_counter() - start
+
+
+def token_accuracy(calibration: dict, kind: str) -> float:
+    """Fraction of `kind` tokens that are right, summed over the confidence bins."""
+    tokens, right = sum(calibration[kind]["tokens"]), sum(calibration[kind]["correct"])
+    return right / tokens if tokens else float("nan")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("dataset", type=Path)
+    parser.add_argument("run", type=Path)
+    parser.add_argument("out", type=Path)
+    parser.add_argument("--k", type=int, default=25)
+    parser.add_argument("--split", default="test")
+    parser.add_argument("--filters", default="none,static,dynamic")
+    parser.add_argument("--backend", default=None, choices=("rosette", "z3"), help="default: plans solve's own")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--timeout", default="30")
+    parser.add_argument("--no-solve", action="store_true")
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    filters = args.filters.split(",")
+    rows = []
+    for mode in ("none", "mirror"):
+        specs = args.out / f"specs_tta_{mode}.h5"
+        if not specs.exists():
+            plans("infer", str(args.dataset), str(args.run), "--split", args.split, "--k", str(args.k),
+                  "--tta", mode, "--out", str(specs))
+        summary = json.loads(Path(f"{specs}.summary.json").read_text())
+        accuracy = {}
+        for filter_mode in [] if args.no_solve else filters:
+            stem = args.out / f"tta_{mode}_{filter_mode}"
+            solutions, results = stem.with_suffix(".jsonl"), stem.with_suffix(".json")
+            if not results.exists():
+                backend = [] if args.backend is None else ["--backend", args.backend]
+                plans("solve", str(specs), "--filter", filter_mode, *backend, "--profile", "paper", "--workers",
+                      str(args.workers), "--timeout", args.timeout, "--out", str(solutions))
+                plans("evaluate", str(args.dataset), str(solutions), "--split", args.split, "--out", str(results))
+            accuracy[filter_mode] = json.loads(results.read_text())["summary"]["accuracy"]
+        rows.append((mode, summary, accuracy))
+    print(f"\n`{' '.join(sys.argv)}`\n")
+    header = "| tta | demos exact | programs exact | action tokens | perception tokens | infer s/program |"
+    header += "".join(f" {f}: exec / prog / seq |" for f in ([] if args.no_solve else filters))
+    print(header)
+    print("|---" * (header.count("|") - 1) + "|")
+    for mode, summary, accuracy in rows:
+        calibration = summary["calibration"]
+        line = (f"| {mode} | {100 * summary['exact_demo_fraction']:.1f} % "
+                f"| {100 * summary['exact_program_fraction']:.1f} % "
+                f"| {100 * token_accuracy(calibration, 'action'):.1f} % "
+                f"| {100 * token_accuracy(calibration, 'perception'):.1f} % | {summary['seconds_per_program']:.3f} |")
+        for filter_mode in accuracy:
+            a = accuracy[filter_mode]
+            line += f" {100 * a['execution']:.1f} / {100 * a['program']:.1f} / {100 * a['sequence']:.1f} |"
+        print(line)
+
+
+if __name__ == "__main__":
+    main()
