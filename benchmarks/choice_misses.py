@@ -1,0 +1,124 @@
+"""Where program accuracy is lost among execution-correct programs: a breakdown of one evaluated run.
+
+    python benchmarks/choice_misses.py DATASET SOLUTIONS RESULTS [--prior prior.json] [--examples 3]
+
+SOLUTIONS is a `plans solve` output, RESULTS its `plans evaluate` file. Every program that reproduces
+all its unseen demonstrations but is not program-correct (canonical form, docs/evaluation.md) is put in
+one class:
+
+* `equivalent, form reachable`: semantically equivalent to the ground truth, and the ground truth's form
+  is among the rewrites of ours (`plans_py.dsl.rewrites.surface_forms`, the limit `plans solve --choose
+  prior` uses): the choice among forms lost it (with --prior: how often the prior scores the ground truth
+  below the chosen form, i.e. the prior's ranking, not the search, is at fault);
+* `equivalent, form not reachable`: equivalent, but no rewrite of ours writes the ground truth's form;
+* `different`: behaves differently from the ground truth on some world (it fits every demonstration we
+  have, seen and unseen): the demonstrations did not pin the program down;
+* `unknown`: the equivalence check gave up (its bounds).
+
+Each class is split by how the control statements differ (the multiset of WHILE / REPEAT / IF / IFELSE
+of the ground truth against ours), and a few examples are printed. Prints markdown; changes nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import Counter, defaultdict
+from pathlib import Path
+
+from plans_py.data.dataset import Dataset
+from plans_py.dsl.ast import If, IfElse, Repeat, While
+from plans_py.dsl.canonical import program_equal
+from plans_py.dsl.rewrites import surface_forms
+from plans_py.dsl.syntax import parse, to_string
+
+KINDS = ((While, "WHILE"), (Repeat, "REPEAT"), (IfElse, "IFELSE"), (If, "IF"))
+
+
+def control(node: object) -> Counter[str]:
+    """How many statements of each control kind a program (or block, or statement) holds, nested included."""
+    counts: Counter[str] = Counter()
+    if isinstance(node, tuple | list):
+        for item in node:
+            counts += control(item)
+        return counts
+    for kind, name in KINDS:
+        if isinstance(node, kind):
+            counts[name] += 1
+            break
+    for field in ("body", "then", "orelse"):
+        if hasattr(node, field):
+            counts += control(getattr(node, field))
+    return counts
+
+
+def shape_difference(truth: Counter[str], ours: Counter[str]) -> str:
+    """E.g. "truth +REPEAT" or "truth +IFELSE -IF"; "same control" when the multisets agree."""
+    parts = [f"+{name}" * (truth[name] - ours[name]) for _, name in KINDS if truth[name] > ours[name]]
+    parts += [f"-{name}" * (ours[name] - truth[name]) for _, name in KINDS if ours[name] > truth[name]]
+    return "truth " + " ".join(parts) if parts else "same control"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("dataset", type=Path)
+    parser.add_argument("solutions", type=Path)
+    parser.add_argument("results", type=Path)
+    parser.add_argument("--prior", type=Path, help="prior.json: also compare the prior's scores")
+    parser.add_argument("--examples", type=int, default=3)
+    args = parser.parse_args()
+    prior = None
+    if args.prior is not None:
+        from plans_py.synth.prior import ProgramPrior
+
+        prior = ProgramPrior.load(args.prior)
+    rows = {row["id"]: row for row in json.loads(args.results.read_text())["programs"]}
+    programs = {}
+    for line in args.solutions.read_text().splitlines():
+        record = json.loads(line)
+        if "id" in record and record.get("program"):
+            programs[record["id"]] = record["program"]
+    classes: dict[str, Counter[str]] = defaultdict(Counter)
+    examples: dict[tuple[str, str], list[str]] = defaultdict(list)
+    prior_lower = Counter()
+    total = len(rows)
+    with Dataset(args.dataset) as dataset:
+        vocab = dataset.vocab
+        for program_id, row in rows.items():
+            if not row["execution"] or row["program"]:
+                continue
+            ours = parse(programs[program_id], vocab)
+            truth = parse(dataset.program_tokens(program_id), vocab)
+            verdict = row["semantic"] or "unknown"
+            name = verdict
+            if verdict == "equivalent":
+                reachable = any(program_equal(form, truth, vocab) for form in surface_forms(ours, vocab))
+                name = "equivalent, form reachable" if reachable else "equivalent, form not reachable"
+                if reachable and prior is not None and prior.log_prob(truth) < prior.log_prob(ours):
+                    prior_lower[name] += 1
+            shape = shape_difference(control(truth.body), control(ours.body))
+            classes[name][shape] += 1
+            if len(examples[name, shape]) < args.examples:
+                examples[name, shape].append(f"truth `{to_string(truth)}`<br>ours `{to_string(ours)}`")
+    correct = sum(row["execution"] for row in rows.values())
+    program = sum(row["program"] for row in rows.values())
+    print(f"\n`python {' '.join(sys.argv)}`\n")
+    print(f"{total} programs, {correct} execution-correct, {program} program-correct, "
+          f"{correct - program} execution-correct but not program-correct:\n")
+    print("| class | programs | % of all | how the control statements differ (programs) |")
+    print("|---|---|---|---|")
+    for name, shapes in sorted(classes.items(), key=lambda item: -sum(item[1].values())):
+        count = sum(shapes.values())
+        detail = ", ".join(f"{shape}: {n}" for shape, n in shapes.most_common())
+        if name in prior_lower:
+            detail += f"; the prior scores the truth below ours for {prior_lower[name]}"
+        print(f"| {name} | {count} | {100 * count / total:.1f} | {detail} |")
+    print("\nExamples:\n")
+    for (name, shape), texts in sorted(examples.items()):
+        for text in texts:
+            print(f"* {name}, {shape}: {text}")
+
+
+if __name__ == "__main__":
+    main()
