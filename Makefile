@@ -43,9 +43,10 @@ reproduce: $(STAMP)
 	  $(VENV)/bin/plans reproduce --config configs/$$name.toml --out runs/$$name; done
 
 # README's results section from finished runs' reports (never typed by hand). The karel-oracle,
-# karel-oracle-choice and vizdoom-medium runs (~20, ~30 and ~80 min) are taken from their published copies
-# unless RUNS names fresh ones.
-RUNS ?= runs/karel-quick docs/results/karel-oracle docs/results/karel-oracle-choice docs/results/vizdoom-medium
+# karel-oracle-choice, vizdoom-medium and vizdoom-ifelse-medium runs (~20, ~30, ~80 and ~50 min) are taken
+# from their published copies unless RUNS names fresh ones.
+RUNS ?= runs/karel-quick docs/results/karel-oracle docs/results/karel-oracle-choice docs/results/vizdoom-medium \
+	docs/results/vizdoom-ifelse-medium
 readme-results: $(STAMP)
 	$(PY) -m plans_py.reproduce.readme README.md $(RUNS)
 
