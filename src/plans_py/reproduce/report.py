@@ -314,8 +314,9 @@ def plot_kept_demos(kept: dict[str, dict[str, list[int]]], k: int, path: Path) -
 
 
 def plot_execution_vs_quality(config: ExperimentConfig, points: list[QualityPoint], path: Path) -> None:
-    """Execution accuracy against spec quality, one line per filter; the network's kept checkpoints and
-    the noisy oracle in separate panels (different sources of error)."""
+    """Execution accuracy against spec quality, one line per filter joined in training-step or noise order
+    (the last filter's points labelled with it); the network's kept checkpoints and the noisy oracle in
+    separate panels (different sources of error)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -326,10 +327,16 @@ def plot_execution_vs_quality(config: ExperimentConfig, points: list[QualityPoin
     fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4), squeeze=False)
     for ax, (source, title) in zip(axes[0], panels, strict=True):
         for filter_mode in config.filters:
-            mine = sorted((p.quality, p.execution) for p in points if p.source == source and p.filter == filter_mode
-                          and p.quality is not None and p.execution is not None)
+            # Joined in the order of their level (training step, noise p), not of their quality: a network's
+            # exact-demo fraction can stall while its confidences still improve, and the line shows that.
+            mine = sorted((p.level, p.quality, p.execution) for p in points if p.source == source
+                          and p.filter == filter_mode and p.quality is not None and p.execution is not None)
             if mine:
-                ax.plot([m[0] for m in mine], [m[1] for m in mine], "-o", label=filter_mode)
+                ax.plot([m[1] for m in mine], [m[2] for m in mine], "-o", label=filter_mode)
+                if filter_mode == config.filters[-1]:
+                    for level, quality, execution in mine:
+                        text = f"step {int(level)}" if source == "checkpoint" else f"p={level:g}"
+                        ax.annotate(text, (quality, execution), textcoords="offset points", xytext=(4, 4), fontsize=7)
         if ax.lines:
             ax.legend(fontsize=8)
         _axes(ax, f"{config.env}: {title}", "demonstrations exactly right (%)", "execution accuracy (%)",
