@@ -43,10 +43,10 @@ reproduce: $(STAMP)
 	  $(VENV)/bin/plans reproduce --config configs/$$name.toml --out runs/$$name; done
 
 # README's results section from finished runs' reports (never typed by hand). The karel-oracle,
-# karel-oracle-choice, vizdoom-medium and vizdoom-ifelse-medium runs (~20, ~30, ~80 and ~50 min) are taken
+# karel-oracle-choice, vizdoom-medium, vizdoom-ifelse-medium and -choice runs (~20, ~30, ~80, ~50, ~30 min) are taken
 # from their published copies unless RUNS names fresh ones.
 RUNS ?= runs/karel-quick docs/results/karel-oracle docs/results/karel-oracle-choice docs/results/vizdoom-medium \
-	docs/results/vizdoom-ifelse-medium
+	docs/results/vizdoom-ifelse-medium docs/results/vizdoom-ifelse-medium-choice
 readme-results: $(STAMP)
 	$(PY) -m plans_py.reproduce.readme README.md $(RUNS)
 

@@ -513,3 +513,31 @@ def test_the_worker_refuses_nested_sketches_with_bounded_loops(rosette):
     line = encode_query(NESTED_QUERY).replace("(loop real)", "(loop 4)")
     reply = rosette._worker().ask(line, 60)
     assert reply.startswith("(error") and "need (loop real)" in reply
+
+
+def test_with_dynamic_filtering_the_flat_ladder_is_asked_on_every_filter_step_before_any_nested_sketch(
+        while_if_spec):
+    # Demo j's perceptions are trusted a little less than demo j - 1's, so each proportion of the dynamic
+    # walk keeps another (smaller) set.
+    demos = tuple(DemoSpec(d.demo_index, d.actions, d.action_conf, d.perceptions,
+                           np.full(d.perceptions.shape, 1.0 - 0.01 * j)) for j, d in enumerate(while_if_spec.demos))
+    spec = ProgramSpec(while_if_spec.id, demos)
+    backend = Recording()
+    config = SearchConfig("karel", KAREL, PROFILES["plans-py"], FilterConfig("dynamic"), 60)
+    record = solve_program(spec, backend, config)
+    assert record["status"] == "solved", record
+    flat = {s.name for s in PROFILES["paper"].ladder("karel")}
+    steps = len(record["filter_kept"])
+    assert steps > 1  # the walk went past the first proportion
+    first_nested = next(i for i, name in enumerate(backend.asked) if name not in flat) if any(
+        name not in flat for name in backend.asked) else len(backend.asked)
+    if record["sketch"] in flat:
+        # a flat sketch fitted a smaller set: no nested sketch was asked at all
+        assert first_nested == len(backend.asked)
+        assert record["kept_demos"] == record["filter_kept"][-1] and len(record["kept_demos"]) < len(demos)
+    else:
+        # every flat sketch was unsat on every filter step before the first nested query
+        assert backend.asked[:first_nested] == [s.name for s in PROFILES["paper"].ladder("karel")] * steps
+    program = parse(record["program"], KAREL)
+    kept = [d for d in demos if d.demo_index in record["kept_demos"]]
+    assert all(consistent(program, KAREL, d.actions, d.perception_lists()) for d in kept)

@@ -15,8 +15,12 @@ satisfiable (filter step, ladder step) it collects up to that many distinct prog
 again from every later ladder step costing at most `extra_cost` more, each re-checked like the first;
 `choose` then keeps the first found or the likeliest under a program prior (plans_py.synth.choice).
 The profile's ladder ends with its fallback sketches (plans-py: the nested ladder,
-plans_py.synth.sketches), so on each filter step they are asked only after every step of the paper's
-ladder was unsat or timed out, and candidates come from the part of the first satisfiable step only.
+plans_py.synth.sketches). They are asked only after every step of the paper's ladder was unsat or
+timed out on every filter step, and then on each filter step in the same order; candidates come from
+the part of the first satisfiable step only. With one filter step (none, static) that is the order
+"ladder, then fallback"; with dynamic filtering a flat sketch on fewer demonstrations now beats a
+nested one on more: on vizdoom-ifelse-medium's network specs, asking the nested sketches within each
+filter step fitted them to wrong demonstrations (docs/synthesizer.md, "Nested sketches").
 """
 
 from __future__ import annotations
@@ -75,13 +79,21 @@ def solve_program(spec: ProgramSpec, backend: Backend, config: SearchConfig) -> 
     ladder = config.profile.ladder(config.env)
     timeouts: list[str] = []
     tried: list[list[int]] = []  # demo indices of every filter step given to the solver, in order
-    for step in filter_steps(spec.demos, config.filter):
-        if not step.kept:
-            continue
-        tried.append([spec.demos[i].demo_index for i in step.kept])
-        result["filter_kept"] = list(tried)
+    steps = [step for step in filter_steps(spec.demos, config.filter) if step.kept]
+    # The ladder's sketches on every filter step first, then the fallback's (plans-py's nested sketches)
+    # on every filter step: a nested sketch is expressive enough to fit a wrong demo that a smaller filter
+    # step would have dropped, so it only gets the demos once no flat sketch explains any kept subset.
+    parts = [config.profile.part(config.env, 0)]
+    if len(ladder) > len(parts[0]):
+        parts.append(config.profile.part(config.env, len(parts[0])))
+    for part, step in [(part, step) for part in parts for step in steps]:
+        kept = [spec.demos[i].demo_index for i in step.kept]
+        if part is parts[0]:
+            tried.append(kept)
+            result["filter_kept"] = list(tried)
         demos = make_demos([(spec.demos[i].actions, spec.demos[i].perception_lists()) for i in step.kept])
-        for ladder_step, sketch in enumerate(ladder):
+        for ladder_step in part:
+            sketch = ladder[ladder_step]
             query = Query(sketch, demos, config.vocab.num_actions, config.vocab.num_perceptions,
                           config.profile.max_iterations)
             outcome = backend.solve(query, config.timeout_s)
@@ -93,7 +105,7 @@ def solve_program(spec: ProgramSpec, backend: Backend, config: SearchConfig) -> 
                 timeouts.append(f"{sketch.name} (filter step {step.step})")
                 continue
             placed = dict(sketch=sketch.name, ladder_step=ladder_step, filter_step=step.step,
-                          filter_value=step.value, kept_demos=tried[-1])
+                          filter_value=step.value, kept_demos=kept)
             if outcome.status == "error":
                 return {**result, **placed, "status": "error", "message": outcome.message}
             if config.profile.candidates > 1:
