@@ -24,6 +24,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+from plans_py.formats.run_layout import RunLayout
 from plans_py.reproduce.config import ConfigError, ExperimentConfig
 from plans_py.reproduce.stages import Stage, stages
 
@@ -67,7 +68,7 @@ def plan_reuse(config: ExperimentConfig, run_dir: Path, other: Path,
                stage_list: list[Stage]) -> tuple[list[Reuse], list[str]]:
     """The stages of `stage_list` to copy from `other`, and one line for each reusable stage that is not
     (already complete here, partial here, incomplete there, or made with other settings)."""
-    recorded_path = other / "stages.json"
+    recorded_path = RunLayout(other).settings
     if not recorded_path.exists():
         raise ConfigError(f"--reuse-from {other}: no {recorded_path.name} there; only a run directory made by "
                           "`plans reproduce` can be reused")
@@ -111,6 +112,6 @@ def copy_output(reuse: Reuse) -> None:
 def source_seconds(other: Path, stage: str) -> float | None:
     """The wall time `stage` took in OTHER_RUN (its timing.json), when it was recorded there."""
     try:
-        return json.loads((other / "timing.json").read_text())["stages_s"][stage]
+        return json.loads(RunLayout(other).timing.read_text())["stages_s"][stage]
     except (OSError, ValueError, KeyError, TypeError):
         return None
