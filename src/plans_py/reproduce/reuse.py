@@ -26,13 +26,12 @@ from pathlib import Path
 
 from plans_py.formats.run_layout import RunLayout
 from plans_py.reproduce.config import ConfigError, ExperimentConfig
-from plans_py.reproduce.stages import Stage, stages
+from plans_py.reproduce.stages import UNSET, Stage, changed_setting, read_settings, stages
 
 # Stages whose outputs may come from another run: the expensive ones that the later stages only read.
 REUSABLE = ("generate", "train seed ")
 # Keys whose larger value only adds files beside the same output: OTHER_RUN's list may contain ours.
 SUPERSET_KEYS = frozenset({"[train] keep_checkpoints"})
-_UNSET = object()
 
 
 @dataclass(frozen=True)
@@ -46,22 +45,15 @@ class Reuse:
 
 def mismatch(recorded: Mapping[str, object], wanted: Mapping[str, object]) -> str | None:
     """Why a stage recorded with `recorded` cannot stand for one with `wanted`, or None when it can."""
-    for key in sorted(set(recorded) | set(wanted)):
-        old, new = recorded.get(key, _UNSET), wanted.get(key, _UNSET)
-        if old == new:
-            continue
-        if key in SUPERSET_KEYS and _contains(old, new):
-            continue
-        shown_old = "(not set)" if old is _UNSET else repr(old)
-        shown_new = "(not set)" if new is _UNSET else repr(new)
-        return f"{key} = {shown_new} here, {shown_old} there"
-    return None
+    changed = changed_setting(recorded, wanted, may_grow=SUPERSET_KEYS)
+    if changed is None:
+        return None
+    key, old, new = changed
+    return f"{key} = {_shown(new)} here, {_shown(old)} there"
 
 
-def _contains(old: object, new: object) -> bool:
-    if new is _UNSET:
-        return True
-    return isinstance(old, list) and isinstance(new, list) and set(new) <= set(old)
+def _shown(value: object) -> str:
+    return UNSET if value is UNSET else repr(value)
 
 
 def plan_reuse(config: ExperimentConfig, run_dir: Path, other: Path,
@@ -69,15 +61,12 @@ def plan_reuse(config: ExperimentConfig, run_dir: Path, other: Path,
     """The stages of `stage_list` to copy from `other`, and one line for each reusable stage that is not
     (already complete here, partial here, incomplete there, or made with other settings)."""
     recorded_path = RunLayout(other).settings
-    if not recorded_path.exists():
+    recorded = read_settings(recorded_path)
+    if recorded is None:
         raise ConfigError(f"--reuse-from {other}: no {recorded_path.name} there; only a run directory made by "
                           "`plans reproduce` can be reused")
     if other.resolve() == run_dir.resolve():
         raise ConfigError(f"--reuse-from {other}: that is the run directory itself (--out)")
-    try:
-        recorded = json.loads(recorded_path.read_text())["stages"]
-    except (OSError, ValueError, KeyError, TypeError) as error:
-        raise ConfigError(f"{recorded_path}: unreadable ({error})") from None
     theirs = {stage.name: stage for stage in stages(config, other)}
     plan, skipped = [], []
     for stage in stage_list:

@@ -259,7 +259,33 @@ def _table(config: ExperimentConfig, table: str) -> dict[str, object]:
     return {f"[{table}] {key}": value for key, value in config.raw.get(table, {}).items()}
 
 
-_UNSET = "(not set)"
+UNSET = "(not set)"  # the value of a key that a stage's record lacks
+
+
+def read_settings(path: Path, hint: str = "") -> dict[str, dict[str, object]] | None:
+    """The per-stage records of a stages.json, or None when there is none; refused when unreadable."""
+    if not path.exists():
+        return None
+    try:
+        return json.loads(path.read_text())["stages"]
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise ConfigError(f"{path}: unreadable ({error}){hint}") from None
+
+
+def changed_setting(before: Mapping[str, object], after: Mapping[str, object],
+                    may_grow: frozenset[str] = frozenset()) -> tuple[str, object, object] | None:
+    """The first key (in sorted order) whose value differs between two records of a stage, with its old
+    and new value (UNSET where absent). A key of `may_grow` may hold, before, a list containing the
+    values it holds after (or nothing after): more of something that only adds files."""
+    for key in sorted(set(before) | set(after)):
+        old, new = before.get(key, UNSET), after.get(key, UNSET)
+        if old == new:
+            continue
+        if key in may_grow and (new is UNSET or (isinstance(old, list) and isinstance(new, list)
+                                                 and set(new) <= set(old))):
+            continue
+        return key, old, new
+    return None
 
 
 def check_run_dir(config: ExperimentConfig, run_dir: Path, stage_list: list[Stage]) -> None:
@@ -269,7 +295,8 @@ def check_run_dir(config: ExperimentConfig, run_dir: Path, stage_list: list[Stag
     stages already done); an interrupted stage's own command checks the state it resumes from.
     """
     copy, recorded = RunLayout(run_dir).config, RunLayout(run_dir).settings
-    if not recorded.exists():
+    stored = read_settings(recorded, hint="; use a new --out directory")
+    if stored is None:
         # A RUN_DIR from before per-stage records (or one never run): only the identical config is known safe.
         if copy.exists() and copy.read_text() != config.path.read_text():
             raise ConfigError(
@@ -277,21 +304,16 @@ def check_run_dir(config: ExperimentConfig, run_dir: Path, stage_list: list[Stag
                 f"{recorded.name} to tell which stages it concerns; use a new --out directory, or delete the old one"
             )
         return
-    try:
-        stored = json.loads(recorded.read_text())["stages"]
-    except (OSError, ValueError, KeyError, TypeError) as error:
-        raise ConfigError(f"{recorded}: unreadable ({error}); use a new --out directory") from None
     for stage in stage_list:
         before = stored.get(stage.name)
         if before is None or not stage.complete():
             continue
-        for key in sorted(set(before) | set(stage.settings)):
-            old, new = before.get(key, _UNSET), stage.settings.get(key, _UNSET)
-            if old != new:
-                raise ConfigError(
-                    f"{config.path}: {key} = {new!r}, but stage '{stage.name}' in {run_dir} is complete and was "
-                    f"made with {key} = {old!r}; restore it, or use a new --out directory"
-                )
+        if (changed := changed_setting(before, stage.settings)) is not None:
+            key, old, new = changed
+            raise ConfigError(
+                f"{config.path}: {key} = {new!r}, but stage '{stage.name}' in {run_dir} is complete and was "
+                f"made with {key} = {old!r}; restore it, or use a new --out directory"
+            )
 
 
 def prepare_run_dir(config: ExperimentConfig, run_dir: Path, stage_list: list[Stage]) -> None:
