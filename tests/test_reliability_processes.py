@@ -313,3 +313,29 @@ def test_solve_starts_no_more_workers_than_programs(noisy_specs, tmp_path, monke
         ids = list(specs.ids)[:2]
     run_solve(noisy_specs, tmp_path / "s.jsonl", "z3", workers=64, timeout_s=20.0, ids=ids)
     assert started == [2]
+
+
+def _sleep(seconds: float) -> int:
+    time.sleep(seconds)
+    return os.getpid()
+
+
+def test_kill_pool_kills_workers_in_the_middle_of_a_task():
+    # ProcessPoolExecutor.shutdown() forgets its worker processes, so they must be taken before it:
+    # a worker kill_pool missed would run its task to the end, writing while the caller cleans up.
+    import concurrent.futures
+
+    from plans_py.processes import kill_pool, pool_kwargs
+
+    pool = concurrent.futures.ProcessPoolExecutor(2, **pool_kwargs())
+    started = [pool.submit(_sleep, 0) for _ in range(2)]
+    pids = {future.result() for future in started}  # the workers exist and are idle
+    pool.submit(_sleep, 60)
+    pool.submit(_sleep, 60)
+    time.sleep(0.5)
+    began = time.monotonic()
+    kill_pool(pool)
+    assert time.monotonic() - began < 10
+    for pid in pids:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)

@@ -92,13 +92,16 @@ def pool_kwargs(initializer: Callable[..., None] | None = None, initargs: Sequen
 def kill_pool(pool) -> None:
     """Stop a ProcessPoolExecutor now: drop queued work and SIGKILL its workers (whatever they were
     doing is lost, which is safe because every output is written atomically or append-only)."""
-    pool.shutdown(wait=False, cancel_futures=True)
     # `_processes` is the executor's own map of worker processes (stable since Python 3.8); without
-    # this the interpreter's exit would wait for the running tasks to finish.
-    for process in list((getattr(pool, "_processes", None) or {}).values()):
+    # killing them the interpreter's exit would wait for the running tasks to finish. It is read before
+    # shutdown: the executor's management thread may clear it once shut down, and a worker missed that
+    # way goes on writing its shard while the caller cleans up.
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
         with contextlib.suppress(Exception):
             process.kill()
-    for process in list((getattr(pool, "_processes", None) or {}).values()):
+    for process in processes:
         with contextlib.suppress(Exception):
             process.join(5)
 
