@@ -9,7 +9,7 @@ import pytest
 from PIL import Image
 
 from plans_py.dsl.semantics import Crash
-from plans_py.envs import ENVIRONMENTS, environment
+from plans_py.envs import BENCHMARK_ENVIRONMENTS, ENVIRONMENTS, benchmark_environment, environment
 from plans_py.envs.karel import MOVE, NORTH, PUT_MARKER, TURN_LEFT, KarelState, perceive, rollout, transition
 from plans_py.envs.karel_dynamics import KarelDynamics
 from plans_py.envs.protocol import Dynamics, NotStarted
@@ -40,6 +40,16 @@ def test_every_environment_gives_dynamics_and_perception_labels():
         assert isinstance(env.perception_label((False,) * env.vocab.num_perceptions), str)
     assert environment("karel").perception_label((True,) * 5) == ""
     assert environment("vizdoom").perception_label((True, False, False, False, False, True)) == "see D\naim R"
+
+
+def test_every_benchmark_runs_in_a_known_environment():
+    from plans_py.reproduce.config import ENVS
+
+    assert set(BENCHMARK_ENVIRONMENTS) == set(ENVS)
+    assert {benchmark_environment(name) for name in ENVS} == set(ENVIRONMENTS)
+    assert benchmark_environment("vizdoom-ifelse") == "vizdoom"
+    with pytest.raises(ValueError, match="unknown benchmark 'doom'; expected one of: karel, vizdoom, vizdoom-ifelse"):
+        benchmark_environment("doom")
 
 
 def test_karel_episode_follows_transition_and_perceive():

@@ -332,9 +332,11 @@ def test_only_plans_py_goes_on_with_the_nested_ladder():
         assert mine.ladder(env) == paper_ladder + nested_ladder(env)
         assert mine.part(env, 0) == range(len(paper_ladder)) == mine.part(env, len(paper_ladder) - 1)
         assert mine.part(env, len(paper_ladder)) == range(len(paper_ladder), len(mine.ladder(env)))
+        assert mine.parts(env) == (mine.part(env, 0), mine.part(env, len(paper_ladder)))
         for name in ("paper", "plans2020"):
             assert not any(s.nested for s in PROFILES[name].ladder(env))
             assert PROFILES[name].part(env, 0) == range(len(PROFILES[name].ladder(env)))
+            assert PROFILES[name].parts(env) == (PROFILES[name].part(env, 0),)
 
 
 class Recording:

@@ -75,6 +75,20 @@ class VizdoomEnvironment:
 ENVIRONMENTS: dict[str, Environment] = {"karel": KarelEnvironment(), "vizdoom": VizdoomEnvironment()}
 
 
+# The environment (world, frames, dynamics) each benchmark runs in: the if-else benchmark is ViZDoom's
+# world with another program generator (demo2program's `vizdoom_env/generate_dataset.sh`).
+BENCHMARK_ENVIRONMENTS: dict[str, str] = {"karel": "karel", "vizdoom": "vizdoom", "vizdoom-ifelse": "vizdoom"}
+
+
+def benchmark_environment(benchmark: str) -> str:
+    """The name in ENVIRONMENTS of the world `benchmark` runs in."""
+    try:
+        return BENCHMARK_ENVIRONMENTS[benchmark]
+    except KeyError:
+        known = ", ".join(BENCHMARK_ENVIRONMENTS)
+        raise ValueError(f"unknown benchmark {benchmark!r}; expected one of: {known}") from None
+
+
 def environment(name: str) -> Environment:
     try:
         return ENVIRONMENTS[name]
@@ -83,6 +97,6 @@ def environment(name: str) -> Environment:
 
 
 __all__ = [
-    "ENVIRONMENTS", "Dynamics", "Environment", "KarelEnvironment", "Step", "Trajectory", "VizdoomEnvironment",
-    "environment",
+    "BENCHMARK_ENVIRONMENTS", "ENVIRONMENTS", "Dynamics", "Environment", "KarelEnvironment", "Step", "Trajectory",
+    "VizdoomEnvironment", "benchmark_environment", "environment",
 ]

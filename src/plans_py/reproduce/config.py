@@ -25,6 +25,7 @@ from plans_py.config_values import (
     table_of,
 )
 from plans_py.data.dataset_config import dataset_config, num_seen_demos
+from plans_py.envs import benchmark_environment
 from plans_py.executors import KINDS as EXECUTORS
 from plans_py.executors import LOCAL, ExecutorError, ExecutorSpec
 from plans_py.formats.dataset import DATA_FILE, GENERATION_INFO
@@ -166,7 +167,7 @@ def load_config(path: str | Path) -> ExperimentConfig:
     tta = expect_choice(infer, "tta", TTA_MODES, "none")
     try:
         if seeds:
-            check_tta(tta, "vizdoom" if env.startswith("vizdoom") else env, train_values.get("arch") or "plans")
+            check_tta(tta, benchmark_environment(env), train_values.get("arch") or "plans")
     except ValueError as error:
         raise ConfigError(f"{infer.where('tta')}: {error}") from None
     executor = tables["executor"]

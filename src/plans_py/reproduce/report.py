@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from plans_py.envs import benchmark_environment
 from plans_py.evaluate import published
 from plans_py.files import write_json_atomic, write_text_atomic
 from plans_py.formats.results import read_results
@@ -461,7 +462,7 @@ def write_report(config: ExperimentConfig, run_dir: Path, timing: dict[str, Any]
     lines += quality_section(config, quality)
     lines += ["## Outcomes (programs, summed over seeds)", "",
               "From the same results files; `correct` = execution-correct.", "", *_failure_table(cells), ""]
-    paper_timing = published.TIMING.get("vizdoom" if benchmark.startswith("vizdoom") else "karel", {})
+    paper_timing = published.TIMING.get(benchmark_environment(benchmark), {})
     lines += ["## Timing", "", f"From `timing.json`; paper: {published.TIMING_SOURCE}.", "",
               "| | ours | paper |", "|---|---|---|"]
     lines.append(f"| training (per model) | {_fmt_seconds(timing.get('train_s_per_model'))} | "

@@ -83,9 +83,7 @@ def solve_program(spec: ProgramSpec, backend: Backend, config: SearchConfig) -> 
     # The ladder's sketches on every filter step first, then the fallback's (plans-py's nested sketches)
     # on every filter step: a nested sketch is expressive enough to fit a wrong demo that a smaller filter
     # step would have dropped, so it only gets the demos once no flat sketch explains any kept subset.
-    parts = [config.profile.part(config.env, 0)]
-    if len(ladder) > len(parts[0]):
-        parts.append(config.profile.part(config.env, len(parts[0])))
+    parts = config.profile.parts(config.env)
     for part, step in [(part, step) for part in parts for step in steps]:
         kept = [spec.demos[i].demo_index for i in step.kept]
         if part is parts[0]:

@@ -156,10 +156,16 @@ class Profile:
         """Every sketch in the order tried: the ladder, then the fallback."""
         return self._ladder(env) + self.fallback.get(env, ())
 
+    def parts(self, env: str) -> tuple[range, ...]:
+        """The steps of `ladder(env)` split into its parts, in order: the ladder's, then the fallback's
+        (only where the profile has one for `env`)."""
+        size = len(self._ladder(env))
+        fallback = len(self.fallback.get(env, ()))
+        return (range(size), range(size, size + fallback)) if fallback else (range(size),)
+
     def part(self, env: str, step: int) -> range:
         """The steps of `ladder(env)` in the same part as `step`: the ladder's, or the fallback's."""
-        size = len(self._ladder(env))
-        return range(size) if step < size else range(size, size + len(self.fallback.get(env, ())))
+        return next(part for part in self.parts(env) if step in part)
 
     def _ladder(self, env: str) -> tuple[Sketch, ...]:
         try:
