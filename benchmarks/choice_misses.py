@@ -8,12 +8,16 @@ one class:
 
 * `equivalent, form reachable`: semantically equivalent to the ground truth, and the ground truth's form
   is among the rewrites of ours (`plans_py.dsl.rewrites.surface_forms`, the limit `plans solve --choose
-  prior` uses): the choice among forms lost it (with --prior: how often the prior scores the ground truth
-  below the chosen form, i.e. the prior's ranking, not the search, is at fault);
+  prior` uses): the choice among forms lost it;
 * `equivalent, form not reachable`: equivalent, but no rewrite of ours writes the ground truth's form;
 * `different`: behaves differently from the ground truth on some world (it fits every demonstration we
   have, seen and unseen): the demonstrations did not pin the program down;
 * `unknown`: the equivalence check gave up (its bounds).
+
+With --prior, a column counts the programs of each class whose ground truth the prior scores above ours.
+Where the form was reachable, those are the prior's ranking at fault; elsewhere the ground truth (which
+fits every demonstration) was never among the candidates although the prior would have chosen it: the
+enumeration, not the ranking, lost it. The rest are programs the prior itself would not have won.
 
 Each class is split by how the control statements differ (the multiset of WHILE / REPEAT / IF / IFELSE
 of the ground truth against ours), and a few examples are printed. Prints markdown; changes nothing.
@@ -81,7 +85,7 @@ def main() -> None:
             programs[record["id"]] = record["program"]
     classes: dict[str, Counter[str]] = defaultdict(Counter)
     examples: dict[tuple[str, str], list[str]] = defaultdict(list)
-    prior_lower = Counter()
+    prior_prefers_truth: Counter[str] = Counter()
     total = len(rows)
     with Dataset(args.dataset) as dataset:
         vocab = dataset.vocab
@@ -95,8 +99,8 @@ def main() -> None:
             if verdict == "equivalent":
                 reachable = any(program_equal(form, truth, vocab) for form in surface_forms(ours, vocab))
                 name = "equivalent, form reachable" if reachable else "equivalent, form not reachable"
-                if reachable and prior is not None and prior.log_prob(truth) < prior.log_prob(ours):
-                    prior_lower[name] += 1
+            if prior is not None and prior.log_prob(truth) > prior.log_prob(ours):
+                prior_prefers_truth[name] += 1
             shape = shape_difference(control(truth.body), control(ours.body))
             classes[name][shape] += 1
             if len(examples[name, shape]) < args.examples:
@@ -106,14 +110,14 @@ def main() -> None:
     print(f"\n`python {' '.join(sys.argv)}`\n")
     print(f"{total} programs, {correct} execution-correct, {program} program-correct, "
           f"{correct - program} execution-correct but not program-correct:\n")
-    print("| class | programs | % of all | how the control statements differ (programs) |")
-    print("|---|---|---|---|")
+    prior_column = " the prior scores the truth above ours |" if prior is not None else ""
+    print(f"| class | programs | % of all |{prior_column} how the control statements differ (programs) |")
+    print("|---|---|---|" + ("---|" if prior is not None else "") + "---|")
     for name, shapes in sorted(classes.items(), key=lambda item: -sum(item[1].values())):
         count = sum(shapes.values())
         detail = ", ".join(f"{shape}: {n}" for shape, n in shapes.most_common())
-        if name in prior_lower:
-            detail += f"; the prior scores the truth below ours for {prior_lower[name]}"
-        print(f"| {name} | {count} | {100 * count / total:.1f} | {detail} |")
+        prior_cell = f" {prior_prefers_truth[name]} |" if prior is not None else ""
+        print(f"| {name} | {count} | {100 * count / total:.1f} |{prior_cell} {detail} |")
     print("\nExamples:\n")
     for (name, shape), texts in sorted(examples.items()):
         for text in texts:
