@@ -46,7 +46,7 @@ reproduce: $(STAMP)
 # karel-oracle-choice, vizdoom-medium, vizdoom-ifelse-medium and -choice runs (~20, ~30, ~80, ~50, ~30 min) are taken
 # from their published copies unless RUNS names fresh ones.
 RUNS ?= runs/karel-quick docs/results/karel-oracle docs/results/karel-oracle-choice docs/results/vizdoom-medium \
-	docs/results/vizdoom-ifelse-medium docs/results/vizdoom-ifelse-medium-choice
+	docs/results/vizdoom-medium-choice docs/results/vizdoom-ifelse-medium docs/results/vizdoom-ifelse-medium-choice
 readme-results: $(STAMP)
 	$(PY) -m plans_py.reproduce.readme README.md $(RUNS)
 
