@@ -134,3 +134,73 @@ def test_choose_prior_end_to_end_is_deterministic_and_fits_the_demos(oracle, fir
             program = parse(first["program"], KAREL)
             for demo in spec.demos:
                 assert consistent(program, KAREL, demo.actions, demo.perception_lists())
+
+
+def test_loop_neighbours_swap_one_if_or_while_anywhere_in_the_tree():
+    from plans_py.dsl.syntax import to_string
+    from plans_py.synth.choice import loop_neighbours
+
+    program = parse("DEF run m( IF c( frontIsClear c) i( move i) REPEAT R=2 r( WHILE c( leftIsClear c) "
+                    "w( turnLeft w) r) m)", KAREL)
+    assert [to_string(n) for n in loop_neighbours(program)] == [
+        "DEF run m( WHILE c( frontIsClear c) w( move w) REPEAT R=2 r( WHILE c( leftIsClear c) w( turnLeft w) r) m)",
+        "DEF run m( IF c( frontIsClear c) i( move i) REPEAT R=2 r( IF c( leftIsClear c) i( turnLeft i) r) m)",
+    ]
+    assert loop_neighbours(parse("DEF run m( move turnLeft m)", KAREL)) == ()
+
+
+def _front_demo(clear_steps: int) -> tuple[tuple[int, ...], list[list[bool]]]:
+    """`move` while the front is clear, `clear_steps` times, then the front is blocked."""
+    front, move = KAREL.perception_index["frontIsClear"], KAREL.action_index["move"]
+    rows = [[i == front for i in range(KAREL.num_perceptions)] for _ in range(clear_steps)]
+    return (move,) * clear_steps, rows + [[False] * KAREL.num_perceptions]
+
+
+def test_vote_lets_the_dropped_demos_pick_a_loop_over_the_prior():
+    """One kept demo with a single move fits `IF front move` and `WHILE front move`; a prior that has
+    seen only IFs picks the IF. A dropped demo with two moves fits only the WHILE: `vote` picks it,
+    although only the IF was found; without a dropped demo `vote` agrees with `prior`."""
+    from plans_py.synth.backend import make_demos
+    from plans_py.synth.choice import agreeing, choose
+
+    as_if = parse("DEF run m( IF c( frontIsClear c) i( move i) m)", KAREL)
+    as_while = parse("DEF run m( WHILE c( frontIsClear c) w( move w) m)", KAREL)
+    kept, dropped = make_demos([_front_demo(1)]), make_demos([_front_demo(2)])
+    prior = _prior_of(["DEF run m( IF c( frontIsClear c) i( move i) m)"] * 20
+                      + ["DEF run m( WHILE c( leftIsClear c) w( turnLeft w) m)"])
+    assert agreeing(as_while, KAREL, dropped) == 1 and agreeing(as_if, KAREL, dropped) == 0
+    assert choose([as_if], kept, KAREL, "prior", prior, dropped).program == as_if
+    assert choose([as_if], kept, KAREL, "vote", prior, dropped).program == as_while
+    assert choose([as_if], kept, KAREL, "vote", prior).program == as_if
+    with pytest.raises(ValueError, match="--choose vote needs a prior"):
+        choose([as_if], kept, KAREL, "vote", None, dropped)
+
+
+def test_choose_vote_end_to_end_fits_the_kept_demos(oracle):
+    """Through the search with a filter that drops demos: every chosen program fits what was kept."""
+    import dataclasses
+
+    from plans_py.formats.specs import Specs
+
+    prior = _prior_of(["DEF run m( move m)", "DEF run m( IF c( frontIsClear c) i( move i) m)"])
+    config = SearchConfig("karel", KAREL, PROFILES["plans-py"], FilterConfig("dynamic"), 30.0, "vote", prior)
+    backend = Z3Backend()
+    with Specs(oracle) as specs:
+        for program_id in list(specs.ids)[:4]:
+            spec = specs[program_id]
+            # the first demo is made wrong (every action shifted) and the least confident, so that the
+            # smaller proportions drop it and it votes
+            bad = spec.demos[0]
+            low = dataclasses.replace(bad, actions=tuple((a + 1) % 5 for a in bad.actions),
+                                      perception_conf=bad.perception_conf * 0.5)
+            spec = dataclasses.replace(spec, demos=(low, *spec.demos[1:]))
+            record, again = solve_program(spec, backend, config), solve_program(spec, backend, config)
+            assert record["program"] == again["program"] and record["kept_demos"] == again["kept_demos"]
+            if record["status"] != "solved":
+                continue
+            assert record["choose"] == "vote"
+            program = parse(record["program"], KAREL)
+            by_index = {d.demo_index: d for d in spec.demos}
+            for index in record["kept_demos"]:
+                demo = by_index[index]
+                assert consistent(program, KAREL, demo.actions, demo.perception_lists())

@@ -108,3 +108,11 @@ def test_solve_variants_side_by_side(tmp_path):
     # no prior variant, no prior stage
     plain = load_config(write(tmp_path, '[experiment]\nseeds = []\n[solve]\nvariants = ["plans-py"]\n'))
     assert "prior" not in [s.name for s in stages(plain, run_dir)]
+    # a vote scores with the prior too
+    vote = load_config(write(tmp_path, '[experiment]\nseeds = []\n[infer]\noracle = true\n[solve]\n'
+                                       'filters = ["none"]\nvariants = ["plans-py:vote"]\n'))
+    by_name = {s.name: s for s in stages(vote, run_dir)}
+    assert "prior" in by_name
+    command = by_name["solve oracle_k10_none"].command
+    assert command[command.index("--choose") + 1] == "vote"
+    assert command[command.index("--prior") + 1] == str(run_dir / "prior.json")

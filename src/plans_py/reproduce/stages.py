@@ -20,6 +20,7 @@ from plans_py.formats.run_layout import RunLayout
 from plans_py.formats.solutions import meta_path
 from plans_py.processes import run_child
 from plans_py.reproduce.config import ConfigError, ExperimentConfig
+from plans_py.synth.choice import NEEDS_PRIOR
 from plans_py.synth.sketches import profile as get_profile
 
 GENERATE_COMMANDS = {"karel": "karel", "vizdoom": "vizdoom", "vizdoom-ifelse": "vizdoom-ifelse"}
@@ -157,7 +158,7 @@ def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -
     out.append(Stage("generate", dataset, plans_command(*generate), layout.dataset_done.exists,
                      generated))
     prior: dict[str, object] = {}
-    if any(choose == "prior" for _, choose in config.variants):
+    if any(choose in NEEDS_PRIOR for _, choose in config.variants):
         kind = [] if config.prior_kind is None else ["--kind", config.prior_kind]
         prior = {**generated, "[prior] kind": config.prior_kind}
         out.append(Stage("prior", layout.prior,
@@ -231,7 +232,7 @@ def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -
         if get_profile(run.profile).candidates > 1:
             command += ["--choose", run.choose]
             solved["choose"] = run.choose
-            if run.choose == "prior":
+            if run.choose in NEEDS_PRIOR:
                 command += ["--prior", str(layout.prior)]
                 solved.update(prior)
         out.append(Stage(f"solve {run.name}", solutions, plans_command(*command),

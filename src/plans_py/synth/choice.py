@@ -10,6 +10,15 @@ duplicated, a negated condition). Two ways to pick:
   the kept demonstrations) is scored by a program prior learned from the training programs
   (plans_py.synth.prior); the likeliest wins. Ties go to the earlier candidate and form, so the
   choice is deterministic.
+* `vote` - the seen demonstrations that the filter dropped still say something: a wrong perception
+  in one token spoils a demo for the solver, yet the rest of it mostly agrees with the right program.
+  Every candidate, and every loop neighbour of it (one IF made a WHILE or a WHILE an IF, same condition
+  and body, `loop_neighbours`) that fits every kept demonstration, gets one vote per dropped seen
+  demonstration it reproduces exactly; the most voted win, and the prior picks among them as with
+  `prior`. The neighbours are there because an IF and a WHILE over the same body often both fit the
+  kept demos (the loop ran at most once in each) and the solver returns only the cheaper sketch's.
+  With no dropped demonstration (oracle specs, filter `none`) every vote ties: the prior decides
+  among the candidates and their neighbours. No test demonstration is looked at.
 """
 
 from __future__ import annotations
@@ -17,14 +26,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from plans_py.dsl.ast import Program
+from plans_py.dsl.ast import Block, If, IfElse, Program, Repeat, Stmt, While
 from plans_py.dsl.rewrites import check_forms, surface_forms
+from plans_py.dsl.semantics import Budget, compile_program, consistent
 from plans_py.dsl.syntax import to_string
 from plans_py.dsl.vocab import Vocabulary
 from plans_py.synth.backend import Demo
 from plans_py.synth.prior import ProgramPrior
 
-CHOICES = ("first", "prior")
+CHOICES = ("first", "prior", "vote")
+NEEDS_PRIOR = frozenset({"prior", "vote"})  # the choices that score with a program prior
 
 
 @dataclass(frozen=True)
@@ -36,8 +47,9 @@ class Choice:
 
 
 def choose(programs: Sequence[Program], demos: Sequence[Demo], vocab: Vocabulary, mode: str,
-           prior: ProgramPrior | None) -> Choice:
-    """Pick one of `programs` (non-empty, in the order found), each consistent with `demos`."""
+           prior: ProgramPrior | None, dropped: Sequence[Demo] = ()) -> Choice:
+    """Pick one of `programs` (non-empty, in the order found), each consistent with `demos`; `dropped`
+    are the seen demonstrations the filter did not keep (used by `vote` only)."""
     if mode not in CHOICES:
         raise ValueError(f"unknown choice {mode!r}; expected one of: {', '.join(CHOICES)}")
     if not programs:
@@ -46,14 +58,61 @@ def choose(programs: Sequence[Program], demos: Sequence[Demo], vocab: Vocabulary
         first = programs[0]
         return Choice(first, 1, None if prior is None else prior.log_prob(first), None)
     if prior is None:
-        raise ValueError("--choose prior needs a prior (plans prior DATASET --out prior.json; --prior prior.json)")
+        raise ValueError(f"--choose {mode} needs a prior (plans prior DATASET --out prior.json; --prior prior.json)")
     pairs = [(d.actions, d.perceptions) for d in demos]
-    scored: dict[str, tuple[float, Program]] = {}  # by string, first occurrence kept: candidate order
+    votes: dict[str, int] = {}  # by candidate string; 0 for every candidate with `prior`
+    if mode == "vote":
+        programs = _with_neighbours(programs, vocab, pairs)
+        votes = {to_string(p): agreeing(p, vocab, dropped) for p in programs}
+    # (votes, log-probability, form): by string, first occurrence kept, so candidate order breaks ties
+    scored: dict[str, tuple[int, float, Program]] = {}
     for program in programs:
+        vote = votes.get(to_string(program), 0)
         for form in check_forms(surface_forms(program, vocab), vocab, pairs):
-            scored.setdefault(to_string(form), (prior.log_prob(form), form))
+            scored.setdefault(to_string(form), (vote, prior.log_prob(form), form))
     # A stable sort on the score alone keeps the found order among equal scores.
-    ranked = sorted(scored.values(), key=lambda item: -item[0])
-    best_score, best = ranked[0]
-    runner_up = ranked[1][0] if len(ranked) > 1 else None
+    ranked = sorted(scored.values(), key=lambda item: (-item[0], -item[1]))
+    _, best_score, best = ranked[0]
+    runner_up = ranked[1][1] if len(ranked) > 1 else None
     return Choice(best, len(ranked), best_score, runner_up)
+
+
+def agreeing(program: Program, vocab: Vocabulary, demos: Sequence[Demo]) -> int:
+    """How many of `demos` the program reproduces exactly (its votes)."""
+    compiled = compile_program(program, vocab, Budget.EVALUATION)
+    return sum(consistent(compiled, vocab, d.actions, d.perceptions) for d in demos)
+
+
+def loop_neighbours(program: Program) -> tuple[Program, ...]:
+    """The programs that differ from `program` in one statement: an IF made a WHILE, or a WHILE made an
+    IF, with the same condition and body (anywhere in the tree), in statement order."""
+    return tuple(Program(body) for body in _block_neighbours(program.body))
+
+
+def _block_neighbours(block: Block) -> list[Block]:
+    out: list[Block] = []
+    for i, stmt in enumerate(block):
+        out.extend(block[:i] + (other,) + block[i + 1:] for other in _stmt_neighbours(stmt))
+    return out
+
+
+def _stmt_neighbours(stmt: Stmt) -> list[Stmt]:
+    if isinstance(stmt, If):
+        return [While(stmt.cond, stmt.body)] + [If(stmt.cond, b) for b in _block_neighbours(stmt.body)]
+    if isinstance(stmt, While):
+        return [If(stmt.cond, stmt.body)] + [While(stmt.cond, b) for b in _block_neighbours(stmt.body)]
+    if isinstance(stmt, Repeat):
+        return [Repeat(stmt.count, b) for b in _block_neighbours(stmt.body)]
+    if isinstance(stmt, IfElse):
+        return ([IfElse(stmt.cond, b, stmt.orelse) for b in _block_neighbours(stmt.then)]
+                + [IfElse(stmt.cond, stmt.then, b) for b in _block_neighbours(stmt.orelse)])
+    return []
+
+
+def _with_neighbours(programs: Sequence[Program], vocab: Vocabulary, pairs: list) -> list[Program]:
+    """The candidates, then their loop neighbours that fit every kept demonstration, without duplicates."""
+    out = {to_string(p): p for p in programs}
+    for program in programs:
+        for neighbour in check_forms(loop_neighbours(program), vocab, pairs):
+            out.setdefault(to_string(neighbour), neighbour)
+    return list(out.values())

@@ -23,7 +23,7 @@ from plans_py.identity import file_sha256
 from plans_py.locks import exclusive_lock
 from plans_py.provenance import provenance
 from plans_py.synth.backend import Backend
-from plans_py.synth.choice import CHOICES
+from plans_py.synth.choice import CHOICES, NEEDS_PRIOR
 from plans_py.synth.filtering import FilterConfig
 from plans_py.synth.prior import ProgramPrior
 from plans_py.synth.search import SearchConfig, solve_program
@@ -130,8 +130,8 @@ def _prior(choose: str, prior_path: str | Path | None, profile: str) -> tuple[Pr
     if get_profile(profile).candidates <= 1 and (choose != "first" or prior_path is not None):
         raise ValueError(f"--choose and --prior need a profile with candidates (--profile plans-py); "
                          f"profile {profile!r} returns the first model")
-    if choose == "prior" and prior_path is None:
-        raise ValueError("--choose prior needs --prior PRIOR.json (made by `plans prior DATASET --out PRIOR.json`)")
+    if choose in NEEDS_PRIOR and prior_path is None:
+        raise ValueError(f"--choose {choose} needs --prior PRIOR.json (made by `plans prior DATASET --out PRIOR.json`)")
     if prior_path is None:
         return None, None
     return ProgramPrior.load(prior_path), file_sha256(prior_path)

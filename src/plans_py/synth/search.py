@@ -13,7 +13,8 @@ whose demonstrations were all filtered away (that is `no_demos`, with `kept_demo
 A profile with `candidates > 1` (`plans-py`) does not stop at the first model: at the first
 satisfiable (filter step, ladder step) it collects up to that many distinct programs, and as many
 again from every later ladder step costing at most `extra_cost` more, each re-checked like the first;
-`choose` then keeps the first found or the likeliest under a program prior (plans_py.synth.choice).
+`choose` then keeps the first found, the likeliest under a program prior, or the one that most of the
+seen demonstrations the filter dropped agree with (plans_py.synth.choice).
 The profile's ladder ends with its fallback sketches (plans-py: the nested ladder,
 plans_py.synth.sketches). They are asked only after every step of the paper's ladder was unsat or
 timed out on every filter step, and then on each filter step in the same order; candidates come from
@@ -61,7 +62,7 @@ class SearchConfig:
     filter: FilterConfig
     timeout_s: float = 60.0
     choose: str = "first"  # one of CHOICES (plans_py.synth.choice)
-    prior: ProgramPrior | None = None  # required by choose="prior"
+    prior: ProgramPrior | None = None  # required by the choices of NEEDS_PRIOR
 
 
 def solve_program(spec: ProgramSpec, backend: Backend, config: SearchConfig) -> dict:
@@ -108,7 +109,10 @@ def solve_program(spec: ProgramSpec, backend: Backend, config: SearchConfig) -> 
                 return {**result, **placed, "status": "error", "message": outcome.message}
             if config.profile.candidates > 1:
                 # _choose adds its calls' seconds to `result`, so it runs before `result` is copied
-                chosen = _choose(ladder, ladder_step, outcome.filled, demos, backend, config, timeouts, result)
+                dropped = make_demos([(d.actions, d.perception_lists()) for i, d in enumerate(spec.demos)
+                                      if i not in step.kept]) if config.choose == "vote" else ()
+                chosen = _choose(ladder, ladder_step, outcome.filled, demos, backend, config, timeouts, result,
+                                 dropped)
                 return {**result, **placed, **chosen}
             return {**result, **placed, **_accept(outcome.filled, demos, config, timeouts)}
     if not tried:
@@ -121,7 +125,8 @@ def solve_program(spec: ProgramSpec, backend: Backend, config: SearchConfig) -> 
 
 
 def _choose(ladder: tuple[Sketch, ...], first_step: int, first: FilledSketch, demos: tuple[Demo, ...],
-            backend: Backend, config: SearchConfig, timeouts: list[str], timing: dict) -> dict:
+            backend: Backend, config: SearchConfig, timeouts: list[str], timing: dict,
+            dropped: tuple[Demo, ...] = ()) -> dict:
     """The program line of a profile with candidates: enumerate from the first satisfiable step (whose
     first model is `first`) and the later steps of its part (`Profile.part`) within `extra_cost`, then
     choose among the programs.
@@ -166,7 +171,7 @@ def _choose(ladder: tuple[Sketch, ...], first_step: int, first: FilledSketch, de
             programs.setdefault(line["program"], parse(line["program"], config.vocab))
     if not programs:
         return rejected or {"status": "error", "message": "no candidate survived the checks"}
-    choice = choose(list(programs.values()), demos, config.vocab, config.choose, config.prior)
+    choice = choose(list(programs.values()), demos, config.vocab, config.choose, config.prior, dropped)
     message = f"timed out before success: {', '.join(timeouts)}" if timeouts else None
     return {"status": "solved", "program": to_string(choice.program), "message": message,
             "choose": config.choose, "candidates": len(programs), "surface_forms": choice.forms,
