@@ -222,3 +222,19 @@ def test_make_reproduce_runs_karel_full_without_a_gpu():
     # Left to itself, make asks torch.
     detected = make_reproduce()
     assert ("karel-full" in detected) != torch.cuda.is_available()
+
+
+def test_an_interrupted_stage_still_records_its_time(tmp_path, monkeypatch):
+    """A training cut by `kill` and resumed reports both parts' time: the cut part is recorded too."""
+    from plans_py.processes import Terminated
+    from plans_py.reproduce.stages import Stage, run_stages
+
+    def cut(command):
+        raise Terminated
+
+    monkeypatch.setattr(plans_py.reproduce.stages, "run_child", cut)
+    recorded: list[tuple[str, float]] = []
+    stage = Stage("train seed 0", tmp_path / "model", plans_py.reproduce.stages.plans_command("train"), lambda: False)
+    with pytest.raises(Terminated):
+        run_stages([stage], lambda line: None, lambda name, seconds: recorded.append((name, seconds)))
+    assert [name for name, _ in recorded] == ["train seed 0"] and recorded[0][1] >= 0

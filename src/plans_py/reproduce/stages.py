@@ -343,8 +343,12 @@ def run_stages(
         start = time.perf_counter()
         # The stage dies with this process (even on SIGKILL); interrupted or terminated, it is sent
         # SIGTERM so that it stops its own workers in order (plans_py/processes.py).
-        returncode = run_child(stage.command)
-        record(stage.name, time.perf_counter() - start)
+        try:
+            returncode = run_child(stage.command)
+        finally:
+            # An interrupted stage's time counts too: the next run resumes it and adds its own, so a
+            # training cut in two reports the whole time it took, not the last part only.
+            record(stage.name, time.perf_counter() - start)
         if returncode != 0:
             raise StageFailed(f"stage '{stage.name}' failed (exit code {returncode}); fix the cause and "
                               "re-run the same command to continue from this stage")
