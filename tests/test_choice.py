@@ -89,7 +89,9 @@ def test_choose_and_prior_need_a_profile_with_candidates(oracle, tmp_path):
         run_solve(oracle, tmp_path / "a.jsonl", "z3", "paper", choose="prior")
     with pytest.raises(ValueError, match="--prior"):
         run_solve(oracle, tmp_path / "b.jsonl", "z3", "plans-py", choose="prior")
-    assert not (tmp_path / "a.jsonl").exists() and not (tmp_path / "b.jsonl").exists()
+    with pytest.raises(ValueError, match="--choose vote needs --prior"):
+        run_solve(oracle, tmp_path / "c.jsonl", "z3", "plans-py", choose="vote")
+    assert not any((tmp_path / name).exists() for name in ("a.jsonl", "b.jsonl", "c.jsonl"))
 
 
 def _prior_of(codes: list[str]):
