@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import statistics
 from collections import Counter
 from dataclasses import dataclass
@@ -314,6 +315,9 @@ def plot_kept_demos(kept: dict[str, dict[str, list[int]]], k: int, path: Path) -
     _save(plt, fig, path)
 
 
+LABEL_GAP = 6.0  # percent of an axis: quality points nearer than this to each other share one label
+
+
 def plot_execution_vs_quality(config: ExperimentConfig, points: list[QualityPoint], path: Path) -> None:
     """Execution accuracy against spec quality, one line per filter joined in training-step or noise order
     (the last filter's points labelled with it); the network's kept checkpoints and the noisy oracle in
@@ -335,9 +339,19 @@ def plot_execution_vs_quality(config: ExperimentConfig, points: list[QualityPoin
             if mine:
                 ax.plot([m[1] for m in mine], [m[2] for m in mine], "-o", label=filter_mode)
                 if filter_mode == config.filters[-1]:
+                    # Points closer than LABEL_GAP (in axis percent) to the last labelled one share its
+                    # label ("step 1250, 2500"), so that neighbouring labels never print over each other.
+                    groups: list[tuple[float, float, list[str]]] = []
                     for level, quality, execution in mine:
-                        text = f"step {int(level)}" if source == "checkpoint" else f"p={level:g}"
-                        ax.annotate(text, (quality, execution), textcoords="offset points", xytext=(4, 4), fontsize=7)
+                        text = f"{int(level)}" if source == "checkpoint" else f"{level:g}"
+                        if groups and math.dist(groups[-1][:2], (quality, execution)) < LABEL_GAP:
+                            groups[-1][2].append(text)
+                        else:
+                            groups.append((quality, execution, [text]))
+                    for quality, execution, texts in groups:
+                        text = ("step " if source == "checkpoint" else "p=") + ", ".join(texts)
+                        ax.annotate(text, (quality, execution), textcoords="offset points", xytext=(4, 4),
+                                    fontsize=7)
         if ax.lines:
             ax.legend(fontsize=8)
         _axes(ax, f"{config.env}: {title}", "demonstrations exactly right (%)", "execution accuracy (%)",
