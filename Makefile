@@ -44,7 +44,7 @@ reproduce: $(STAMP)
 
 # README's results section from finished runs' reports (never typed by hand). The karel-full and -choice,
 # karel-oracle and -choice, vizdoom-medium and -choice, vizdoom-ifelse-medium and -choice runs (over an hour,
-# ~12, ~20, ~30, ~72, ~30, ~50, ~30 min; the -choice runs with --reuse-from) are taken from their published
+# ~12, ~20, ~40, ~72, ~30, ~50, ~30 min; the -choice runs with --reuse-from) are taken from their published
 # copies unless RUNS names fresh ones.
 RUNS ?= runs/karel-quick docs/results/karel-full docs/results/karel-full-choice docs/results/karel-oracle \
 	docs/results/karel-oracle-choice \
