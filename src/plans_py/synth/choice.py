@@ -60,14 +60,12 @@ def choose(programs: Sequence[Program], demos: Sequence[Demo], vocab: Vocabulary
     if prior is None:
         raise ValueError(f"--choose {mode} needs a prior (plans prior DATASET --out prior.json; --prior prior.json)")
     pairs = [(d.actions, d.perceptions) for d in demos]
-    votes: dict[str, int] = {}  # by candidate string; 0 for every candidate with `prior`
     if mode == "vote":
         programs = _with_neighbours(programs, vocab, pairs)
-        votes = {to_string(p): agreeing(p, vocab, dropped) for p in programs}
+    votes = [agreeing(p, vocab, dropped) if mode == "vote" else 0 for p in programs]  # 0 for all with `prior`
     # (votes, log-probability, form): by string, first occurrence kept, so candidate order breaks ties
     scored: dict[str, tuple[int, float, Program]] = {}
-    for program in programs:
-        vote = votes.get(to_string(program), 0)
+    for program, vote in zip(programs, votes, strict=True):
         for form in check_forms(surface_forms(program, vocab), vocab, pairs):
             scored.setdefault(to_string(form), (vote, prior.log_prob(form), form))
     # A stable sort on the score alone keeps the found order among equal scores.
