@@ -31,6 +31,22 @@ from plans_py.synth.search import SearchConfig, solve_program
 from plans_py.synth.sketches import in_search_space, profile
 
 
+def timing_table(results: dict[str, list[dict]], walls: dict[str, float]) -> list[str]:
+    """Lines of a table: per setup (solutions lines of the same programs, wall seconds) the mean and max
+    longest call, the mean total solver time per program, the wall time and the statuses."""
+    lines = [f"{'setup':<16}{'mean longest call s':>21}{'max longest call s':>20}{'mean total s':>14}"
+             f"{'wall s':>9}{'s/program':>11}  statuses"]
+    for name, rows in results.items():
+        longest = [r["longest_call_s"] for r in rows]
+        total = [r["total_solver_s"] for r in rows]
+        statuses: dict[str, int] = {}
+        for r in rows:
+            statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+        lines.append(f"{name:<16}{statistics.mean(longest):>21.4f}{max(longest):>20.4f}{statistics.mean(total):>14.4f}"
+                     f"{walls[name]:>9.1f}{walls[name] / len(rows):>11.4f}  {statuses}")
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--dataset", type=Path, help="dataset directory (for oracle specs and ground truth)")
@@ -72,16 +88,7 @@ def main() -> None:
         print(f"[{name}] done in {walls[name]:.1f} s", file=sys.stderr)
 
     print(f"{len(ids)} programs, env {env}, profile {args.profile}, filter {args.filter}, specs {args.specs}")
-    print(f"{'backend':<10}{'mean longest call s':>22}{'max longest call s':>21}{'mean total s':>15}"
-          f"{'wall s':>10}  statuses")
-    for name in names:
-        longest = [r["longest_call_s"] for r in results[name]]
-        total = [r["total_solver_s"] for r in results[name]]
-        statuses: dict[str, int] = {}
-        for r in results[name]:
-            statuses[r["status"]] = statuses.get(r["status"], 0) + 1
-        print(f"{name:<10}{statistics.mean(longest):>22.4f}{max(longest):>21.4f}{statistics.mean(total):>15.4f}"
-              f"{walls[name]:>10.1f}  {statuses}")
+    print("\n".join(timing_table(results, walls)))
     print("paper (Table 3): mean longest call 12.43 s Karel, 2.28 s ViZDoom")
     if len(names) == 2:
         a, b = (results[n] for n in names)

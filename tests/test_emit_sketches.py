@@ -97,6 +97,8 @@ def test_racket_file_answers_as_the_worker_does(specs, tmp_path):
             ran = subprocess.run(["racket", str(tmp_path / "q" / name)], capture_output=True, text=True, env=env,
                                  timeout=300)
             assert ran.returncode == 0, ran.stderr
+            # the file sets z3 up as the worker does (the tactic changes which model is answered)
+            assert backend.tactic is None or f'#:tactic "{backend.tactic}"' in (tmp_path / "q" / name).read_text()
             expected = backend._worker().ask(encode_query(queries[name]), 120)
             assert ran.stdout == expected + "\n"
             answers.add(expected.split()[0])

@@ -171,6 +171,22 @@ def test_solve_refuses_to_resume_from_other_specs(dataset, specs, tmp_path):
     assert Path(f"{out}.meta.json").read_text() == meta  # not rewritten to claim the new specs
 
 
+def test_solve_refuses_to_resume_with_a_solver_set_up_otherwise(specs, tmp_path):
+    # A file begun by a Rosette worker on z3's default strategy (a meta file without the tactic, as
+    # before the preprocessing tactic) is not continued with other answers.
+    out = tmp_path / "solutions.jsonl"
+    ids = Specs(specs).ids[:2]
+    run_solve(specs, out, "z3", ids=ids[:1], timeout_s=30)
+    meta_path = Path(f"{out}.meta.json")
+    meta = json.loads(meta_path.read_text())
+    meta["backend"]["z3_default_tactic"] = "(then smt)"
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="z3_default_tactic"):
+        run_solve(specs, out, "z3", ids=ids, timeout_s=30)
+    run_solve(specs, out, "z3", ids=ids[:1], timeout_s=30)  # nothing left to add: nothing is mixed
+    assert len(read_done(out)) == 1
+
+
 # -- case 4: train resumes only on the dataset it started on ------------------------------------------
 
 

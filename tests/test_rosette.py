@@ -120,3 +120,66 @@ def test_rosette_and_z3_agree_on_random_sketches(rosette, data, seed, bound):
         if a.status == "sat":
             for demo in demos:
                 assert run_filled(a.filled, demo.perceptions, bound, 40) == demo.actions
+
+
+def test_candidates_are_one_query_answered_line_by_line(rosette, monkeypatch):
+    # move move turnLeft and move turnLeft, front clear until the turn: the loop on frontIsClear starts
+    # after 0 or 1 moves
+    clear, blocked = [True, False, False, False, False], [False] * 5
+    demos = make_demos([((0, 0, 1), [clear, clear, blocked, blocked]), ((0, 1), [clear, blocked, blocked])])
+    query = Query(Sketch("s", (Actions(1), WhileSlot(1), Actions(1))), demos, 5, 5, None)
+    sent: list[str] = []
+    worker = rosette._worker()
+    original = type(worker).send
+    monkeypatch.setattr(type(worker), "send", lambda self, line: (sent.append(line), original(self, line))[1])
+    answer = rosette.candidates(query, 50, 30)
+    assert len(sent) == 1 and sent[0].endswith("(limit 50))")
+    assert answer.status == "sat" and answer.complete and len(answer.calls) == len(answer.fills) + 1
+    assert len(set(answer.fills)) == len(answer.fills) >= 2
+    assert set(answer.fills) == set(Z3Backend().candidates(query, 50, 30).fills)
+    for filled in answer.fills:
+        for demo in demos:
+            assert run_filled(filled, demo.perceptions, None, 30) == demo.actions
+    cut = rosette.candidates(query, 1, 30)  # the limit reached: the set may have more
+    assert cut.fills == answer.fills[:1] and not cut.complete and cut.message is None
+    # the worker is still in step: the next query gets its own answer
+    assert rosette.solve(query, 30).status == "sat"
+
+
+def test_the_default_tactic_is_set_only_where_z3_knows_it(tmp_path, monkeypatch):
+    import plans_py.synth.rosette_backend as rb
+
+    monkeypatch.delenv(rb.TACTIC_VARIABLE, raising=False)
+
+    assert rb.default_tactic(None) is None
+    assert rb.default_tactic(str(tmp_path / "missing")) is None
+    old = tmp_path / "z3-old"
+    old.write_text("#!/bin/sh\necho 'timeout (unsigned int) ...'\n")
+    old.chmod(0o755)
+    assert rb.default_tactic(str(old)) is None
+    new = tmp_path / "z3-new"
+    new.write_text("#!/bin/sh\necho '    default_tactic (symbol) overwrite default tactic in strategic solver'\n")
+    new.chmod(0o755)
+    assert rb.default_tactic(str(new)) == "(then simplify propagate-values solve-eqs elim-uncnstr smt)"
+    monkeypatch.setenv(rb.TACTIC_VARIABLE, "default")  # z3's own strategy, as before the tactic
+    assert rb.default_tactic(str(new)) is None
+    monkeypatch.setenv(rb.TACTIC_VARIABLE, "fast")
+    with pytest.raises(ValueError, match="PLANS_ROSETTE_Z3_TACTIC.*preprocess, default"):
+        rb.default_tactic(str(new))
+
+
+def test_a_malformed_line_mid_enumeration_replaces_the_worker(tmp_path):
+    # A stand-in worker: ready, then for every query a malformed sat line and a well-formed one.
+    script = tmp_path / "fake.rkt"
+    script.write_text("#lang racket/base\n(write '(ready \"fake\")) (newline) (flush-output)\n"
+                      "(let loop () (define q (read)) (unless (eof-object? q)\n"
+                      "  (write '(sat (block (99)))) (newline) (write '(sat (block ()))) (newline) (flush-output)"
+                      " (loop)))\n")
+    backend = RosetteBackend(script=script)
+    try:
+        query = Query(Sketch("s", (Actions(1),)), random_demos(1, 1), 5, 5, None)
+        answer = backend.candidates(query, 5, 30)
+        assert answer.status == "error" and "99" in answer.message and not answer.fills
+        assert backend.worker is None  # its next line would have answered the next query
+    finally:
+        backend.close()

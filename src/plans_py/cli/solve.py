@@ -94,8 +94,9 @@ def solve(specs: Path, out: Path | None, emit_dir: Path | None, filter_mode: str
 
 def _emit(specs: Path, emit_dir: Path, profile: str, config: FilterConfig, z3_path: str | None) -> None:
     from plans_py.synth.emit import emit_sketches
-    from plans_py.synth.rosette_backend import find_z3
+    from plans_py.synth.rosette_backend import default_tactic, find_z3
     from plans_py.synth.sketches import profile as get_profile
 
-    count = emit_sketches(specs, emit_dir, get_profile(profile), config, find_z3(z3_path))
+    z3 = find_z3(z3_path)
+    count = emit_sketches(specs, emit_dir, get_profile(profile), config, z3, default_tactic(z3))
     click.echo(f"{emit_dir}: {count} query files (racket FILE answers one)")

@@ -117,7 +117,7 @@
       (list 'unsat)))
 
 (module+ main
-  (serve check-answer))
+  (serve (lambda (q emit) (emit (check-answer q)))))
 
 (module+ test
   (require rackunit)

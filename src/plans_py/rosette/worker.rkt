@@ -1,9 +1,9 @@
 #lang rosette
 ;; plans-py's Rosette 4 solver: answers sketch queries, one S-expression per line.
 ;;
-;; `racket worker.rkt [Z3-PATH]` runs the `main` submodule (what plans_py.synth.rosette_backend starts,
-;; once per Python solver process): it prints (ready VERSION) and then answers every query line read
-;; from stdin with exactly one line:
+;; `racket worker.rkt [Z3-PATH [TACTIC]]` runs the `main` submodule (what plans_py.synth.rosette_backend
+;; starts, once per Python solver process): it prints (ready VERSION) and then answers every query line
+;; read from stdin with one line (or, with a (limit N) field, up to N lines: see below):
 ;;   (sat FILL ...)   one FILL per sketch slot:  (block (A ...))  (if P (A ...) (A ...))  (while P NEG (A ...))
 ;;                    and for the nested slots  (while-seq P NEG (FILL ...))  (if-seq P (FILL ...) (FILL ...))
 ;;                    (repeat C (FILL ...))
@@ -18,7 +18,13 @@
 ;;   DEMO = ((a0 a1 ... a_{n-1}) (b_0 b_1 ... b_{(n+1)P-1}))   actions; perceptions flattened row-major, 0/1
 ;; and optionally (exclude (FILL ...) ...): fillings, one FILL per slot as in a sat answer, that the answer
 ;; must differ from on some effective hole (a block's length or an action within it, a perception index,
-;; a while negation); plans_py.synth.backend enumerates candidates with it.
+;; a while negation), and optionally (limit N): the answer is then up to N lines, each a filling that
+;; differs from the exclusions and from every line before it, ending early with (unsat) (or an error)
+;; when no other filling exists. The formula is built and sent to z3 once; each further filling is one
+;; blocking clause and one more check on the same z3 (plans_py.synth.rosette_backend's `candidates`).
+;; TACTIC, if given, becomes z3's tactic.default_tactic: the preprocessing that plans_py's z3 backend
+;; also runs (plans_py.synth.backend.PREPROCESSING), several times faster on these formulas than z3's
+;; default strategy (docs/synthesizer.md, "Backends").
 ;; The module also provides `answer` (a query to its answer) and `run-query` (configure z3, print the
 ;; answer line), which the files of `plans solve --emit-sketches` call; `raco test` runs `module+ test`.
 ;;
@@ -43,7 +49,7 @@
 
 (require rosette/solver/smt/z3)
 
-(provide answer run-query use-z3! serve fields field)
+(provide answer answer-each run-query use-z3! serve fields field)
 
 (struct block-hole (len acts))
 (struct if-hole (percept then else))
@@ -320,58 +326,95 @@
     [#f (error 'query "missing field ~a" name)]))
 (define (field q name) (car (fields q name)))
 
-(define (answer q)
+;; The (limit N) of a query: how many fillings to answer with (1 without the field).
+(define (answer-limit q)
+  (match (optional-fields q 'limit)
+    ['() 1]
+    [(list (? exact-positive-integer? n)) n]
+    [other (error 'query "limit ~a is not one positive integer" other)]))
+
+;; Answer query q, passing each answer line's datum to `emit` as soon as it is found: a filling, then
+;; (with a limit above 1) further fillings, each excluded from the next check by a blocking clause on
+;; its effective holes, until the limit or an (unsat).
+(define (answer-each q emit)
   (clear-vc!)
   (clear-terms!)
   (define num-actions (field q 'actions))
   (define num-percepts (field q 'percepts))
   (define loop-bound (field q 'loop))
+  (define limit (answer-limit q))
   (when (and (not (eq? loop-bound 'real)) (ormap nested-slot? (fields q 'sketch)))
     (error 'query "nested sketches (while-seq, if-seq, repeat) need (loop real), not (loop ~a)" loop-bound))
   (define holes (for/list ([slot (fields q 'sketch)]) (make-hole slot num-actions num-percepts)))
   (for ([fills (optional-fields q 'exclude)])
     (unless (= (length fills) (length holes)) (error 'query "excluded filling ~a does not fit the sketch" fills))
     (assert (! (filling-equals holes fills))))
-  (define sol (solve (for ([demo (fields q 'demos)]) (run-demo holes demo num-percepts loop-bound))))
-  (if (sat? sol)
-      (let ([complete (complete-solution sol (append-map hole-constants holes))])
-        (cons 'sat (for/list ([h holes]) (hole-value h complete))))
-      (list 'unsat)))
+  ;; What `solve` does, on a solver kept for the further checks: the assumptions and assertions made so
+  ;; far (hole ranges, exclusions) and those of running every demonstration.
+  (define post (result-state (with-vc vc-true (for ([demo (fields q 'demos)]) (run-demo holes demo num-percepts loop-bound)))))
+  (define solver (current-solver))
+  (define constants (append-map hole-constants holes))
+  (solver-clear solver)
+  (solver-assert solver (list (vc-assumes (vc)) (vc-asserts (vc)) (vc-assumes post) (vc-asserts post)))
+  (let loop ([found 0])
+    (define sol (solver-check solver))
+    (cond
+      [(sat? sol)
+       (define fills (let ([complete (complete-solution sol constants)]) (for/list ([h holes]) (hole-value h complete))))
+       (emit (cons 'sat fills))
+       (when (< (+ found 1) limit)
+         (solver-assert solver (list (! (filling-equals holes fills))))
+         (loop (+ found 1)))]
+      [(unsat? sol) (emit (list 'unsat))]
+      [else (error 'query "z3 answered neither sat nor unsat: ~a" sol)]))
+  (solver-clear solver))
+
+;; The first answer to query q (its only one without a limit), as a datum.
+(define (answer q)
+  (let/ec return (answer-each q return)))
 
 ;; Modern z3 lists Rosette's define-fun'd subterms in its models, and Rosette 4's model decoder
 ;; inlines them (exponentially, in practice it hangs): ask z3 for the declared constants only.
 (define z3-options
   (hash ':auto-config 'true ':produce-unsat-cores 'false ':smt.relevancy 2 ':model.user_functions 'false))
 
-;; Use z3 at `path` (#f or "": $PLANS_Z3 if set and not empty, else Rosette's own z3).
-(define (use-z3! path)
+;; Use z3 at `path` (#f or "": $PLANS_Z3 if set and not empty, else Rosette's own z3), with `tactic`
+;; (#f or "": z3's own default) as its default tactic. Rosette prints an option's value with `display`,
+;; so the tactic goes as a symbol whose name carries SMT-LIB's |...| quotes.
+(define (use-z3! path [tactic #f])
   (define (given s) (and s (not (string=? s "")) s))
   (define chosen (or (given path) (given (getenv "PLANS_Z3"))))
-  (current-solver (if chosen (z3 #:path chosen #:options z3-options) (z3 #:options z3-options))))
+  (define options (if (given tactic)
+                      (hash-set z3-options ':tactic.default_tactic (string->symbol (format "|~a|" tactic)))
+                      z3-options))
+  (current-solver (if chosen (z3 #:path chosen #:options options) (z3 #:options options))))
 
-;; The answer to one query as it goes on the wire: a Racket failure becomes (error "message").
-(define (safe-answer answer-of q)
-  (with-handlers ([exn:fail? (lambda (e) (list 'error (exn-message e)))])
-    (answer-of q)))
+(define (write-line datum)
+  (write datum) (newline) (flush-output))
 
-;; Answer one query on stdout, as one line of the worker would (the --emit-sketches files call this).
-(define (run-query q #:z3 [path #f])
-  (use-z3! path)
-  (write (safe-answer answer q)) (newline) (flush-output))
+;; Answer one query on stdout as the worker would: each answer line as it is found, and a Racket
+;; failure as a last line (error "message"). (The --emit-sketches files call this.)
+(define (run-query q #:z3 [path #f] #:tactic [tactic #f] #:answer-each [answer-each-of answer-each])
+  (use-z3! path tactic)
+  (with-handlers ([exn:fail? (lambda (e) (write-line (list 'error (exn-message e))))])
+    (answer-each-of q write-line)))
 
-;; The line protocol: (ready VERSION), then one answer line per query line until end of input.
-(define (serve answer-of)
+;; The line protocol: (ready VERSION), then the answer lines of each query line until end of input.
+;; `answer-each-of` is answer-each, or another function of (query emit) (check.rkt's).
+(define (serve answer-each-of)
   (define args (current-command-line-arguments))
-  (use-z3! (and (> (vector-length args) 0) (vector-ref args 0)))
-  (write (list 'ready (version))) (newline) (flush-output)
+  (define (arg i) (and (> (vector-length args) i) (vector-ref args i)))
+  (use-z3! (arg 0) (arg 1))
+  (write-line (list 'ready (version)))
   (let loop ()
     (define q (read))
     (unless (eof-object? q)
-      (write (safe-answer answer-of q)) (newline) (flush-output)
+      (with-handlers ([exn:fail? (lambda (e) (write-line (list 'error (exn-message e))))])
+        (answer-each-of q write-line))
       (loop))))
 
 (module+ main
-  (serve answer))
+  (serve answer-each))
 
 (module+ test
   (require rackunit)
@@ -454,4 +497,27 @@
     (check-exn #rx"need \\(loop real\\)" (lambda () (answer (q '((repeat (2) ((if 1)))) 2 '((0) (1 0 0 0)))))))
   (test-case "a malformed query is an error line, not a crash"
     (check-exn exn:fail? (lambda () (answer '(query (actions 5)))))
-    (check-match (safe-answer answer '(query (actions 5))) `(error ,(? string?)))))
+    (check-regexp-match #rx"^[(]error " (with-output-to-string (lambda () (run-query '(query (actions 5))))))
+    (use-z3! #f))
+  (test-case "with a limit, the fillings come one line each, then unsat"
+    ;; the loop on percept 0 starts at 0 or after one move: two fillings
+    (define base (q '((block 1) (while 1) (block 1)) 'real demo-a demo-b))
+    (define (lines limit . excluded)
+      (define out '())
+      (answer-each (append base `((exclude ,@excluded) (limit ,limit))) (lambda (d) (set! out (cons d out))))
+      (reverse out))
+    (define all (lines 5))
+    (check-equal? (map car all) '(sat sat unsat))
+    (check-equal? (list->set (map cdr (take all 2)))
+                  (set '((block ()) (while 0 0 (0)) (block (1))) '((block (0)) (while 0 0 (0)) (block (1)))))
+    (check-equal? (length (lines 1)) 1)
+    (check-equal? (map car (lines 2)) '(sat sat))
+    ;; the same set as asking again with the found fillings excluded, as plans_py did before limits
+    (define first (answer base))
+    (check-equal? (map car (lines 3 (cdr first))) '(sat unsat))
+    (check-exn #rx"limit" (lambda () (lines 0))))
+  (test-case "z3 with the preprocessing tactic answers the same"
+    (use-z3! #f "(then simplify propagate-values solve-eqs elim-uncnstr smt)")
+    (check-equal? (answer (q '((block 3)) 'real demo-a)) '(sat (block (0 0 1))))
+    (check-equal? (answer (q '((block 3)) 'real demo-a demo-b)) '(unsat))
+    (use-z3! #f)))

@@ -23,6 +23,12 @@ from plans_py.synth.sketches import FilledSketch, Sketch
 
 OUTCOMES = ("sat", "unsat", "timeout", "error")
 
+# The z3 tactics both backends solve with: z3's preprocessing (constant propagation, solving the
+# equalities that fix holes, dropping unconstrained terms) before its SMT core. Several times faster on
+# these formulas than z3's default strategy (docs/synthesizer.md, "Backends"), which the z3 backend gets
+# from `z3.Then(...)` and the Rosette worker from z3's `tactic.default_tactic`.
+PREPROCESSING = ("simplify", "propagate-values", "solve-eqs", "elim-uncnstr", "smt")
+
 
 @dataclass(frozen=True)
 class Demo:

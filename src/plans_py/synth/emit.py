@@ -54,10 +54,12 @@ def program_queries(spec: ProgramSpec, env: str, num_actions: int, num_perceptio
             yield EmittedQuery(spec.id, step.step, step.value, ladder_step, query)
 
 
-def racket_file(emitted: EmittedQuery, z3: str | None, worker: Path = WORKER) -> str:
-    """The text of one self-contained query file. `z3` is the binary `plans solve` would give Rosette
-    (so the file answers with the worker's model); $PLANS_Z3 overrides it when the file runs."""
+def racket_file(emitted: EmittedQuery, z3: str | None, worker: Path = WORKER, tactic: str | None = None) -> str:
+    """The text of one self-contained query file. `z3` and `tactic` are the binary and default tactic
+    `plans solve` would give Rosette (so the file answers with the worker's model); $PLANS_Z3 overrides
+    the binary when the file runs."""
     z3_expr = f'(or (getenv "PLANS_Z3") {_racket_string(z3)})' if z3 else '(getenv "PLANS_Z3")'
+    tactic_arg = f" #:tactic {_racket_string(tactic)}" if tactic else ""
     query = emitted.query
     return "\n".join((
         "#lang racket/base",
@@ -67,7 +69,7 @@ def racket_file(emitted: EmittedQuery, z3: str | None, worker: Path = WORKER) ->
         ";; (sat FILL ...) or (unsat). The query format is described in worker.rkt's header.",
         f"(require (file {_racket_string(str(worker))}))",
         f"(run-query '{encode_query(query)}",
-        f"           #:z3 {z3_expr})",
+        f"           #:z3 {z3_expr}{tactic_arg})",
         "",
     ))
 
@@ -78,7 +80,7 @@ def _racket_string(text: str) -> str:
 
 
 def emit_sketches(specs_path: str | Path, out_dir: str | Path, profile: Profile, filter_config: FilterConfig,
-                  z3: str | None) -> int:
+                  z3: str | None, tactic: str | None = None) -> int:
     """Write every query of every program of `specs_path` under `out_dir`; returns the number of files.
     Each file is written atomically; the specs are only read."""
     from plans_py.dsl.vocab import vocabulary
@@ -96,6 +98,6 @@ def emit_sketches(specs_path: str | Path, out_dir: str | Path, profile: Profile,
                                            filter_config):
                 path = out_dir / emitted.file_name
                 path.parent.mkdir(parents=True, exist_ok=True)
-                write_text_atomic(path, racket_file(emitted, z3))
+                write_text_atomic(path, racket_file(emitted, z3, tactic=tactic))
                 count += 1
     return count

@@ -6,7 +6,10 @@ and reused, so Racket's and Rosette's start-up is paid once per worker, not per 
 a timeout: a worker that does not answer in time is killed (with its z3 child) and replaced.
 
 The z3 binary: `z3_path` if given, else $PLANS_Z3, else the `z3` installed by the z3-solver package
-beside the Python interpreter, else `z3` on PATH, else Rosette's own.
+beside the Python interpreter, else `z3` on PATH, else Rosette's own. Where that z3 knows the parameter
+`tactic.default_tactic` (z3 4.8.9 and later; `z3 -pm:tactic` lists it), the worker sets it to the
+preprocessing the z3 backend runs (`PREPROCESSING`). Candidates are asked in one query with a (limit N)
+field, so the formula is built and sent once and every further filling costs one blocking clause.
 
 The Racket files ship inside the package (plans_py/rosette/, package data), so an installed plans-py
 finds them without a source checkout; `raco test src/plans_py/rosette` runs their own tests.
@@ -29,7 +32,7 @@ from pathlib import Path
 import sexpdata
 
 from plans_py.processes import child_preexec, launcher_script
-from plans_py.synth.backend import Candidates, Outcome, Query, enumerate_candidates
+from plans_py.synth.backend import PREPROCESSING, Candidates, Outcome, Query
 from plans_py.synth.sketches import (
     Actions,
     BlockFill,
@@ -74,6 +77,27 @@ def find_z3(z3_path: str | None = None) -> str | None:
     return shutil.which("z3")
 
 
+TACTIC_VARIABLE = "PLANS_ROSETTE_Z3_TACTIC"
+TACTIC_CHOICES = ("preprocess", "default")
+
+
+def default_tactic(z3: str | None) -> str | None:
+    """The tactic for z3's `tactic.default_tactic`, or None for z3's own strategy: where
+    $PLANS_ROSETTE_Z3_TACTIC is `default` (the strategy of the Rosette results made before 2026-12-21),
+    where that z3 lacks the parameter (an old z3 would reject the option and fail every query), or where
+    it is Rosette's own z3, whose path we do not know."""
+    choice = os.environ.get(TACTIC_VARIABLE) or "preprocess"
+    if choice not in TACTIC_CHOICES:
+        raise ValueError(f"${TACTIC_VARIABLE} is {choice!r}; expected one of: {', '.join(TACTIC_CHOICES)}")
+    if z3 is None or choice == "default":
+        return None
+    try:
+        listing = subprocess.run([z3, "-pm:tactic"], capture_output=True, text=True, timeout=30).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return f"(then {' '.join(PREPROCESSING)})" if "default_tactic" in listing else None
+
+
 def find_racket() -> str:
     racket = shutil.which("racket")
     if racket is None:
@@ -96,8 +120,9 @@ def rosette_available() -> tuple[bool, str]:
     return True, "racket and rosette found"
 
 
-def encode_query(query: Query) -> str:
-    """The query as one S-expression line (perceptions flattened row-major, as 0/1)."""
+def encode_query(query: Query, limit: int | None = None) -> str:
+    """The query as one S-expression line (perceptions flattened row-major, as 0/1); with `limit`, a
+    (limit N) field asks for up to N fillings, one answer line each."""
     s = sexpdata.Symbol
     if query.max_iterations is not None and query.sketch.nested:
         raise ValueError(f"sketch {query.sketch.name}: nested sketches need real loop semantics "
@@ -109,6 +134,8 @@ def encode_query(query: Query) -> str:
             [s("loop"), loop], [s("sketch"), *slots], [s("demos"), *demos]]
     if query.exclude:  # only then: a query without exclusions stays the line it always was
         expr.append([s("exclude"), *([encode_fill(fill) for fill in filled.fills] for filled in query.exclude)])
+    if limit is not None:
+        expr.append([s("limit"), limit])
     return sexpdata.dumps(expr).replace("\n", " ")
 
 
@@ -252,11 +279,12 @@ class _Worker:
     parent-death signal set in preexec_fn, z3 (which Rosette starts) through a launcher script that
     sets it too (plans_py/processes.py)."""
 
-    def __init__(self, racket: str, z3: str | None, launcher: str | None = None, script: Path = WORKER) -> None:
+    def __init__(self, racket: str, z3: str | None, launcher: str | None = None, script: Path = WORKER,
+                 tactic: str | None = None) -> None:
         # Racket's messages, kept for error reports; closed in kill().
         self.stderr = tempfile.TemporaryFile()  # noqa: SIM115
-        z3_args = [launcher] if launcher else [z3] if z3 else []
-        args = [racket, str(script), *z3_args]
+        z3_arg = launcher or z3 or ""  # "" is Rosette's own z3
+        args = [racket, str(script), z3_arg, *([tactic] if tactic else [])]
         try:
             self.process = subprocess.Popen(
                 args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.stderr, start_new_session=True,
@@ -292,9 +320,12 @@ class _Worker:
         return line.decode()
 
     def ask(self, line: str, timeout_s: float) -> str | None:
+        self.send(line)
+        return self.readline(time.monotonic() + timeout_s)
+
+    def send(self, line: str) -> None:
         self.process.stdin.write(line.encode() + b"\n")
         self.process.stdin.flush()
-        return self.readline(time.monotonic() + timeout_s)
 
     def alive(self) -> bool:
         return self.process.poll() is None
@@ -325,6 +356,7 @@ class RosetteBackend:
         self.racket = find_racket()
         self.script = script  # WORKER; CHECK only in tests
         self.z3 = find_z3(z3_path)
+        self.tactic = default_tactic(self.z3)
         self.worker: _Worker | None = None
         self.restarts = 0
         self._launcher_dir: tempfile.TemporaryDirectory | None = None
@@ -346,37 +378,68 @@ class RosetteBackend:
             if self.worker is not None:
                 self.worker.kill()
                 self.restarts += 1
-            self.worker = _Worker(self.racket, self.z3, self._launcher(), self.script)
+            self.worker = _Worker(self.racket, self.z3, self._launcher(), self.script, self.tactic)
         return self.worker
 
     def solve(self, query: Query, timeout_s: float) -> Outcome:
-        worker = self._worker()  # start-up is not part of the query's time
-        start = time.perf_counter()
-        try:
-            line = worker.ask(encode_query(query), timeout_s)
-        except (BrokenPipeError, OSError) as error:
-            line, message = None, f"the Rosette worker died: {error}"
-        else:
-            message = None
-        seconds = time.perf_counter() - start
-        if line is None:
-            crashed = not worker.alive()
-            detail = worker.stderr_tail() if crashed else ""
-            worker.kill()
-            self.worker = None
-            if crashed or message:
-                return Outcome("error", None, seconds, message or f"the Rosette worker died: {detail}")
-            return Outcome("timeout", None, seconds, f"no answer within {timeout_s:g} s (worker replaced)")
-        status, filled, text = decode_answer(line, query)
-        return Outcome(status, filled, seconds, text)
+        return self._answers(query, None, timeout_s)[0]
 
     def candidates(self, query: Query, limit: int, timeout_s: float) -> Candidates:
-        """Up to `limit` distinct fillings: the worker is asked again with the found ones excluded."""
-        return enumerate_candidates(self, query, limit, timeout_s)
+        """Up to `limit` distinct fillings from one query with a (limit N) field: the worker builds the
+        formula once and answers each filling on its own line, the next one after a blocking clause.
+        Each line has the full timeout; one that times out or fails ends the enumeration with what was
+        found (`complete` false), as `backend.enumerate_candidates` does with separate queries."""
+        outcomes = self._answers(query, limit, timeout_s)
+        found = tuple(o.filled for o in outcomes if o.status == "sat")
+        calls = tuple(o.seconds for o in outcomes)
+        last = outcomes[-1]
+        if not found:
+            return Candidates(last.status, (), last.status == "unsat", calls, last.message)
+        return Candidates("sat", found, last.status == "unsat", calls, last.message if last.status != "sat" else None)
+
+    def _answers(self, query: Query, limit: int | None, timeout_s: float) -> list[Outcome]:
+        """The answer lines of one query, each with its own seconds (from the previous line) and
+        timeout: one line without `limit`, else until `limit` fillings or the first line that is not sat."""
+        worker = self._worker()  # start-up is not part of the query's time
+        wanted = 1 if limit is None else limit
+        outcomes: list[Outcome] = []
+        start = time.perf_counter()
+        try:
+            worker.send(encode_query(query, limit))
+        except (BrokenPipeError, OSError) as error:
+            self._drop(worker)
+            return [Outcome("error", None, time.perf_counter() - start, f"the Rosette worker died: {error}")]
+        while len(outcomes) < wanted:
+            line = worker.readline(time.monotonic() + timeout_s)
+            seconds = time.perf_counter() - start
+            if line is None:
+                crashed = not worker.alive()
+                detail = worker.stderr_tail() if crashed else ""
+                self._drop(worker)
+                if crashed:
+                    outcomes.append(Outcome("error", None, seconds, f"the Rosette worker died: {detail}"))
+                else:
+                    message = f"no answer within {timeout_s:g} s (worker replaced)"
+                    outcomes.append(Outcome("timeout", None, seconds, message))
+                return outcomes
+            status, filled, text = decode_answer(line, query)
+            outcomes.append(Outcome(status, filled, seconds, text))
+            if status != "sat":
+                # The worker stops after (unsat) or (error ...); after a malformed line it may go on
+                # writing, and those lines would be read as the next query's answer.
+                if status == "error" and not text.startswith("racket:"):
+                    self._drop(worker)
+                return outcomes
+            start = time.perf_counter()
+        return outcomes
+
+    def _drop(self, worker: _Worker) -> None:
+        worker.kill()
+        self.worker = None
 
     def describe(self) -> dict:
         return {"backend": "rosette", "racket": self.racket, "z3": self.z3 or "rosette's own",
-                "worker": str(self.script)}
+                "z3_default_tactic": self.tactic, "worker": str(self.script)}
 
     def close(self) -> None:
         if self.worker is not None:

@@ -154,6 +154,27 @@ def worker_count(requested: int, programs: int) -> int:
 _STATE: dict = {}
 
 
+# Backend settings that change which model is answered: a resume must not mix them in one file.
+ANSWER_SETTINGS = ("backend", "z3_default_tactic")
+
+
+def _check_same_solver(out: Path, description: dict) -> None:
+    """Refuse to add lines to `out` with a solver set up otherwise than the one that wrote its lines
+    (recorded in its meta file; a meta file without the key was written with z3's default strategy)."""
+    meta_path = Path(f"{out}.meta.json")
+    if not meta_path.is_file():
+        return
+    try:
+        recorded = json.loads(meta_path.read_text()).get("backend") or {}
+    except (OSError, ValueError, AttributeError):
+        return  # check_output has already judged the file; an unreadable one holds no settings
+    theirs = {key: recorded.get(key) for key in ANSWER_SETTINGS}
+    mine = {key: description.get(key) for key in ANSWER_SETTINGS}
+    if theirs != mine:
+        raise ValueError(f"{out}: its results were solved with {theirs} (in {meta_path.name}), not {mine}; "
+                         "choose another --out (or set $PLANS_ROSETTE_Z3_TACTIC=default for z3's default strategy)")
+
+
 def _init_worker(specs_path: str, backend_name: str, z3_path: str | None, config: SearchConfig) -> None:
     _STATE["specs"] = Specs(specs_path)
     _STATE["backend"] = make_backend(backend_name, z3_path)
@@ -213,6 +234,8 @@ def _run_solve(
             )
     todo = [i for i in program_ids if i not in done]
     probe = make_backend(backend, z3_path)  # fails here, before any work, if the backend is missing
+    if done and todo:
+        _check_same_solver(out, probe.describe())
     if on_start is not None:
         on_start(len(program_ids), len(todo))
     meta = provenance(

@@ -36,7 +36,7 @@ import time
 
 import z3
 
-from plans_py.synth.backend import Candidates, Demo, Outcome, Query
+from plans_py.synth.backend import PREPROCESSING, Candidates, Demo, Outcome, Query
 from plans_py.synth.sketches import (
     Actions,
     BlockFill,
@@ -418,7 +418,7 @@ def _solver(query: Query, timeout_s: float) -> tuple[_Encoder, z3.Solver]:
     context of its own, dropped with the solver: nothing learnt carries over (see above)."""
     encoder = _Encoder(query)
     ctx = z3.Context()
-    solver = z3.Then("simplify", "propagate-values", "solve-eqs", "elim-uncnstr", "smt", ctx=ctx).solver()
+    solver = z3.Then(*PREPROCESSING, ctx=ctx).solver()
     solver.set("timeout", max(1, int(timeout_s * 1000)))
     solver.from_string(encoder.smt2())
     return encoder, solver

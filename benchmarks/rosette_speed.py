@@ -1,0 +1,147 @@
+"""The Rosette backend as it was and as it is, side by side on the same specs, with z3 beside them.
+
+    python benchmarks/rosette_speed.py DATASET [--specs specs.h5] [--n 200] [--profile plans-py]
+        [--choose prior --prior prior.json] [--filter none]
+
+Three setups solve the first n programs one after the other in one process (warm workers, one
+program of warm-up each, outside the measurement):
+
+* `rosette-before`: z3's own strategy (`$PLANS_ROSETTE_Z3_TACTIC=default`) and candidates asked as
+  separate queries, each excluding the fillings found before (`backend.enumerate_candidates`): the
+  Rosette backend up to 2026-12-20;
+* `rosette`: today's default, z3's `tactic.default_tactic` set to the z3 backend's preprocessing and
+  candidates in one query with a (limit N) field (docs/synthesizer.md, "Backends");
+* `z3`: the in-process backend.
+
+Per setup: mean and max over programs of the longest solver call, mean total solver seconds per
+program, wall seconds, statuses; then how many programs each pair of Rosette setups answers with
+another program, and how many of those are program-correct in each (with the dataset's ground truth,
+the evaluator's canonical equality, `program_equal`). With no --specs, the ground-truth specs (k = 10) of
+the test split are written first. Run it alone on the machine: the figures are times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from plans_py.data.dataset import Dataset
+from plans_py.dsl.canonical import program_equal
+from plans_py.dsl.syntax import parse
+from plans_py.dsl.vocab import vocabulary
+from plans_py.formats.specs import Specs
+from plans_py.synth.backend import Backend, Candidates, Outcome, Query, enumerate_candidates
+from plans_py.synth.filtering import FilterConfig
+from plans_py.synth.oracle import oracle_specs
+from plans_py.synth.prior import ProgramPrior
+from plans_py.synth.rosette_backend import TACTIC_VARIABLE, RosetteBackend
+from plans_py.synth.search import SearchConfig, solve_program
+from plans_py.synth.sketches import profile
+from plans_py.synth.z3_backend import Z3Backend
+from solver import timing_table  # benchmarks/solver.py, beside this file
+
+
+@dataclass
+class AskAgain:
+    """A backend whose candidates are separate queries, each excluding the fillings found before."""
+
+    inner: Backend
+
+    @property
+    def name(self) -> str:
+        return self.inner.name
+
+    def solve(self, query: Query, timeout_s: float) -> Outcome:
+        return self.inner.solve(query, timeout_s)
+
+    def candidates(self, query: Query, limit: int, timeout_s: float) -> Candidates:
+        return enumerate_candidates(self.inner, query, limit, timeout_s)
+
+    def describe(self) -> dict:
+        return self.inner.describe()
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def rosette_with(tactic: str) -> RosetteBackend:
+    """A Rosette backend whose worker gets z3's `tactic` setting ("preprocess" or "default")."""
+    saved = os.environ.get(TACTIC_VARIABLE)
+    os.environ[TACTIC_VARIABLE] = tactic
+    try:
+        return RosetteBackend()
+    finally:
+        if saved is None:
+            del os.environ[TACTIC_VARIABLE]
+        else:
+            os.environ[TACTIC_VARIABLE] = saved
+
+
+SETUPS = {
+    "rosette-before": lambda: AskAgain(rosette_with("default")),
+    "rosette": lambda: rosette_with("preprocess"),
+    "z3": Z3Backend,
+}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("dataset", type=Path, help="dataset directory (ground truth; oracle specs without --specs)")
+    parser.add_argument("--specs", type=Path, help="specs.h5 (default: oracle specs of the test split, k = 10)")
+    parser.add_argument("--n", type=int, default=200, help="programs (the first n of the specs)")
+    parser.add_argument("--profile", default="plans-py")
+    parser.add_argument("--choose", default="first")
+    parser.add_argument("--prior", type=Path, help="prior.json (for --choose prior or vote)")
+    parser.add_argument("--filter", default="none")
+    parser.add_argument("--timeout", type=float, default=30.0)
+    parser.add_argument("--setups", default=",".join(SETUPS), help=f"comma-separated, of {', '.join(SETUPS)}")
+    args = parser.parse_args()
+    if args.specs is None:
+        args.specs = Path(tempfile.mkdtemp()) / "oracle.h5"
+        oracle_specs(args.dataset, args.specs)
+    with Specs(args.specs) as specs:
+        env = specs.env
+        program_specs = [specs[i] for i in specs.ids[: args.n]]
+    vocab = vocabulary(env)
+    prior = ProgramPrior.load(args.prior) if args.prior else None
+    config = SearchConfig(env, vocab, profile(args.profile), FilterConfig(args.filter), args.timeout,
+                          choose=args.choose, prior=prior)
+    with Dataset(args.dataset) as dataset:
+        truth = {s.id: parse(dataset.program_tokens(s.id), vocab) for s in program_specs}
+
+    names = args.setups.split(",")
+    results: dict[str, list[dict]] = {}
+    walls: dict[str, float] = {}
+    for name in names:
+        backend = SETUPS[name]()
+        solve_program(program_specs[0], backend, config)  # warm-up: the worker's start, z3's load
+        start = time.perf_counter()
+        results[name] = [solve_program(spec, backend, config) for spec in program_specs]
+        walls[name] = time.perf_counter() - start
+        backend.close()
+        print(f"[{name}] done in {walls[name]:.1f} s", file=sys.stderr)
+
+    print(f"{len(program_specs)} programs of {args.specs}, profile {args.profile}, choose {args.choose}, "
+          f"filter {args.filter}")
+    print("\n".join(timing_table(results, walls)))
+    if "rosette-before" in walls and "rosette" in walls:
+        print(f"rosette-before / rosette wall time: {walls['rosette-before'] / walls['rosette']:.2f}x")
+
+    def correct(r: dict) -> bool:
+        return r.get("program") is not None and program_equal(parse(r["program"], vocab), truth[r["id"]], vocab)
+
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            pairs = [(x, y) for x, y in zip(results[a], results[b], strict=True)
+                     if x.get("program") != y.get("program")]
+            print(f"{a} vs {b}: {len(pairs)} programs answered otherwise; program-correct among them: "
+                  f"{a} {sum(correct(x) for x, _ in pairs)}, {b} {sum(correct(y) for _, y in pairs)}")
+
+
+if __name__ == "__main__":
+    main()
