@@ -35,9 +35,11 @@ from plans_py.synth.sketches import PROFILES
 @click.option("--choose", type=click.Choice(CHOICES), default="first", show_default=True,
               help="With --profile plans-py, which consistent program to keep: the first found; the likeliest "
               "of all candidates and their rewritten surface forms under --prior; or vote: the candidate (or its "
-              "IF/WHILE neighbour) that most of the seen demos the filter dropped agree with, then --prior.")
+              "IF/WHILE neighbour) that most of the seen demos the filter dropped agree with, then --prior; or "
+              "posterior (Karel): vote, with --prior times how likely demo2program's generator was to draw the "
+              "kept demos' worlds for each program (docs/synthesizer.md).")
 @click.option("--prior", "prior_path", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
-              help="A program prior made by `plans prior DATASET --out PRIOR.json` (for --choose prior and vote).")
+              help="A program prior made by `plans prior DATASET --out PRIOR.json` (for every --choose but first).")
 @click.option("--workers", type=click.IntRange(1), default=1, show_default=True, help="Programs solved in parallel.")
 @click.option("--timeout", "timeout_s", type=FiniteFloat(0), default=60.0, show_default=True,
               help="Seconds per solver query; a stuck Rosette worker is killed and replaced.")

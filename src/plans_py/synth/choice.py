@@ -19,6 +19,9 @@ duplicated, a negated condition). Two ways to pick:
   kept demos (the loop ran at most once in each) and the solver returns only the cheaper sketch's.
   With no dropped demonstration (oracle specs, filter `none`) every vote ties: the prior decides
   among the candidates and their neighbours. No test demonstration is looked at.
+* `posterior` - `vote`, with the prior times the likelihood of the kept demonstrations' worlds under
+  demo2program's generator in place of the prior alone (plans_py.synth.likelihood): a program that
+  accepts fewer random worlds explains the same demonstrations better. Karel only.
 """
 
 from __future__ import annotations
@@ -31,19 +34,22 @@ from plans_py.dsl.rewrites import check_forms, surface_forms
 from plans_py.dsl.semantics import Budget, compile_program, consistent
 from plans_py.dsl.syntax import to_string
 from plans_py.dsl.vocab import Vocabulary
+from plans_py.synth import likelihood
 from plans_py.synth.backend import Demo
 from plans_py.synth.prior import ProgramPrior
 
-CHOICES = ("first", "prior", "vote")
-NEEDS_PRIOR = frozenset({"prior", "vote"})  # the choices that score with a program prior
+CHOICES = ("first", "prior", "vote", "posterior")
+NEEDS_PRIOR = frozenset({"prior", "vote", "posterior"})  # the choices that score with a program prior
+WITH_NEIGHBOURS = frozenset({"vote", "posterior"})  # the choices that add loop neighbours and count votes
 
 
 @dataclass(frozen=True)
 class Choice:
     program: Program
     forms: int  # surface forms scored (1 with `first`)
-    log_prob: float | None  # the chosen program's log-probability under the prior, if one is given
-    runner_up_log_prob: float | None  # the best other form's, with `prior` and more than one form
+    log_prob: float | None  # the chosen program's score: its log-probability under the prior (with
+    # `posterior`, plus the log-likelihood of the kept demonstrations' worlds), if a prior is given
+    runner_up_log_prob: float | None  # the best other form's, with more than one form
 
 
 def choose(programs: Sequence[Program], demos: Sequence[Demo], vocab: Vocabulary, mode: str,
@@ -59,15 +65,20 @@ def choose(programs: Sequence[Program], demos: Sequence[Demo], vocab: Vocabulary
         return Choice(first, 1, None if prior is None else prior.log_prob(first), None)
     if prior is None:
         raise ValueError(f"--choose {mode} needs a prior (plans prior DATASET --out prior.json; --prior prior.json)")
+    if mode == "posterior" and vocab.name not in likelihood.ENVIRONMENTS:
+        raise ValueError(f"--choose posterior models demo2program's {', '.join(likelihood.ENVIRONMENTS)} generator "
+                         f"only, not {vocab.name}")
     pairs = [(d.actions, d.perceptions) for d in demos]
-    if mode == "vote":
+    if mode in WITH_NEIGHBOURS:
         programs = _with_neighbours(programs, vocab, pairs)
-    votes = [agreeing(p, vocab, dropped) if mode == "vote" else 0 for p in programs]  # 0 for all with `prior`
-    # (votes, log-probability, form): by string, first occurrence kept, so candidate order breaks ties
+    votes = [agreeing(p, vocab, dropped) if mode in WITH_NEIGHBOURS else 0 for p in programs]  # 0 with `prior`
+    # A surface form behaves as its candidate, so the likelihood is the candidate's.
+    fit = [likelihood.log_likelihood(p, len(demos), vocab) if mode == "posterior" else 0.0 for p in programs]
+    # (votes, score, form): by string, first occurrence kept, so candidate order breaks ties
     scored: dict[str, tuple[int, float, Program]] = {}
-    for program, vote in zip(programs, votes, strict=True):
+    for program, vote, log_fit in zip(programs, votes, fit, strict=True):
         for form in check_forms(surface_forms(program, vocab), vocab, pairs):
-            scored.setdefault(to_string(form), (vote, prior.log_prob(form), form))
+            scored.setdefault(to_string(form), (vote, prior.log_prob(form) + log_fit, form))
     # A stable sort on the score alone keeps the found order among equal scores.
     ranked = sorted(scored.values(), key=lambda item: (-item[0], -item[1]))
     _, best_score, best = ranked[0]

@@ -35,7 +35,7 @@ from plans_py.dsl.vocab import Vocabulary
 from plans_py.formats.solutions import CHOICE_KEYS, RESULT_KEYS
 from plans_py.formats.specs import ProgramSpec
 from plans_py.synth.backend import Backend, Demo, Query, make_demos
-from plans_py.synth.choice import choose
+from plans_py.synth.choice import WITH_NEIGHBOURS, choose
 from plans_py.synth.filtering import FilterConfig, filter_steps
 from plans_py.synth.prior import ProgramPrior  # noqa: TC001 (a field type)
 from plans_py.synth.sketches import (
@@ -110,7 +110,7 @@ def solve_program(spec: ProgramSpec, backend: Backend, config: SearchConfig) -> 
             if config.profile.candidates > 1:
                 # _choose adds its calls' seconds to `result`, so it runs before `result` is copied
                 dropped = make_demos([(d.actions, d.perception_lists()) for i, d in enumerate(spec.demos)
-                                      if i not in step.kept]) if config.choose == "vote" else ()
+                                      if i not in step.kept]) if config.choose in WITH_NEIGHBOURS else ()
                 chosen = _choose(ladder, ladder_step, outcome.filled, demos, backend, config, timeouts, result,
                                  dropped)
                 return {**result, **placed, **chosen}
