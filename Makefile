@@ -43,11 +43,11 @@ reproduce: $(STAMP)
 	  $(VENV)/bin/plans reproduce --config configs/$$name.toml --out runs/$$name; done
 
 # README's results section from finished runs' reports (never typed by hand). The karel-full and -choice,
-# karel-oracle and -choice, vizdoom-medium and -choice, vizdoom-ifelse-medium and -choice runs (over an hour,
-# ~12, ~20, ~40, ~72, ~30, ~50, ~30 min; the -choice runs with --reuse-from) are taken from their published
-# copies unless RUNS names fresh ones.
+# karel-oracle, -choice and -choice-rosette, vizdoom-medium and -choice, vizdoom-ifelse-medium and -choice
+# runs (over an hour, ~12, ~20, ~50, ~50, ~72, ~30, ~50, ~30 min; the -choice runs with --reuse-from) are
+# taken from their published copies unless RUNS names fresh ones.
 RUNS ?= runs/karel-quick docs/results/karel-full docs/results/karel-full-choice docs/results/karel-oracle \
-	docs/results/karel-oracle-choice \
+	docs/results/karel-oracle-choice docs/results/karel-oracle-choice-rosette \
 	docs/results/vizdoom-medium docs/results/vizdoom-medium-choice docs/results/vizdoom-ifelse-medium \
 	docs/results/vizdoom-ifelse-medium-choice
 readme-results: $(STAMP)

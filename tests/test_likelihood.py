@@ -73,3 +73,25 @@ def test_posterior_prefers_the_program_that_explains_the_worlds_better():
     assert picked.log_prob == pytest.approx(prior.log_prob(guarded) + log_likelihood(guarded, 5))
     with pytest.raises(ValueError, match="posterior models demo2program's karel generator only"):
         choose([parse("DEF run m( ATTACK m)", VIZDOOM)], (), VIZDOOM, "posterior", prior)
+
+
+def test_plans_solve_refuses_posterior_on_vizdoom_specs_before_solving(tmp_path, monkeypatch):
+    import plans_py.synth.runner as runner
+
+    class FakeSpecs:
+        env, ids, provenance, dataset_identity = "vizdoom", [], {}, None
+
+        def __init__(self, path) -> None:
+            pass
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc) -> None:
+            pass
+
+    monkeypatch.setattr(runner, "Specs", FakeSpecs)
+    monkeypatch.setattr(runner, "_prior", lambda choose, path, profile: (None, None))
+    with pytest.raises(ValueError, match="posterior models demo2program's karel generator only.*vizdoom specs"):
+        runner.run_solve(tmp_path / "specs.h5", tmp_path / "out.jsonl", "z3", "plans-py", choose="posterior")
+    assert not (tmp_path / "out.jsonl").exists()

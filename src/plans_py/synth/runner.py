@@ -22,6 +22,7 @@ from plans_py.guards import KINDS, check_output, complete_lines_are_records, fil
 from plans_py.identity import file_sha256
 from plans_py.locks import exclusive_lock
 from plans_py.provenance import provenance
+from plans_py.synth import likelihood
 from plans_py.synth.backend import Backend
 from plans_py.synth.choice import CHOICES, NEEDS_PRIOR
 from plans_py.synth.filtering import FilterConfig
@@ -213,6 +214,9 @@ def _run_solve(
     vocab = vocabulary(env)
     config = SearchConfig(env, vocab, get_profile(profile), filter_config, timeout_s, choose, prior)
     config.profile.ladder(env)  # fail early on an environment without a ladder
+    if choose == "posterior" and env not in likelihood.ENVIRONMENTS:
+        raise ValueError(f"{specs_path}: --choose posterior models demo2program's "
+                         f"{', '.join(likelihood.ENVIRONMENTS)} generator only, and these are {env} specs")
     if ids is not None:
         unknown = sorted(set(ids) - set(program_ids))
         if unknown:
