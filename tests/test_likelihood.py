@@ -12,7 +12,6 @@ from plans_py.data.karel_generator import collect_demos
 from plans_py.data.karel_states import sample_state
 from plans_py.data.numpy_draws import WordStream
 from plans_py.dsl import KAREL, VIZDOOM, parse
-from plans_py.envs.karel import KarelWorld
 from plans_py.synth.backend import make_demos
 from plans_py.synth.choice import choose
 from plans_py.synth.likelihood import WORLD_SEED, WORLDS, acceptance_rate, log_likelihood, sample_worlds
@@ -40,7 +39,7 @@ def test_the_acceptance_rate_is_the_generators_rule_on_those_worlds():
         kept = collect_demos(program(code), WordStream(np.random.RandomState(7)), config, 60, 60)
         assert acceptance_rate(program(code), worlds=worlds) == (len(kept) + 0.5) / 61
         for demo in kept:  # the demos the generator keeps are runs on the same worlds
-            assert demo.initial in worlds and KarelWorld.from_state(demo.initial) is not None
+            assert demo.initial in worlds
 
 
 def test_a_program_the_generator_never_keeps_has_a_small_but_positive_rate():

@@ -162,6 +162,8 @@ ANSWER_SETTINGS = ("backend", "z3_default_tactic")
 def _check_same_solver(out: Path, description: dict) -> None:
     """Refuse to add lines to `out` with a solver set up otherwise than the one that wrote its lines
     (recorded in its meta file; a meta file without the key was written with z3's default strategy)."""
+    from plans_py.synth.rosette_backend import TACTIC_VARIABLE
+
     meta_path = Path(f"{out}.meta.json")
     if not meta_path.is_file():
         return
@@ -173,7 +175,7 @@ def _check_same_solver(out: Path, description: dict) -> None:
     mine = {key: description.get(key) for key in ANSWER_SETTINGS}
     if theirs != mine:
         raise ValueError(f"{out}: its results were solved with {theirs} (in {meta_path.name}), not {mine}; "
-                         "choose another --out (or set $PLANS_ROSETTE_Z3_TACTIC=default for z3's default strategy)")
+                         f"choose another --out (or set ${TACTIC_VARIABLE}=default for z3's default strategy)")
 
 
 def _init_worker(specs_path: str, backend_name: str, z3_path: str | None, config: SearchConfig) -> None:
