@@ -14,7 +14,9 @@ one class:
   have, seen and unseen): the demonstrations did not pin the program down;
 * `unknown`: the equivalence check gave up (its bounds).
 
-With --prior, a column counts the programs of each class whose ground truth the prior scores above ours.
+With --prior, a column counts the programs of each class whose ground truth the prior scores above ours
+(with --posterior also, the prior times the generator's likelihood of the seen worlds that `--choose
+posterior` ranks by, plans_py.synth.likelihood).
 Where the form was reachable, those are the prior's ranking at fault; elsewhere the ground truth (which
 fits every demonstration) was never among the candidates although the prior would have chosen it: the
 enumeration, not the ranking, lost it. The rest are programs the prior itself would not have won.
@@ -32,10 +34,13 @@ from collections import Counter, defaultdict
 from pathlib import Path
 
 from plans_py.data.dataset import Dataset
-from plans_py.dsl.ast import If, IfElse, Repeat, While
+from plans_py.dsl.ast import If, IfElse, Program, Repeat, While
 from plans_py.dsl.canonical import program_equal
 from plans_py.dsl.rewrites import surface_forms
 from plans_py.dsl.syntax import parse, to_string
+from plans_py.dsl.vocab import Vocabulary
+from plans_py.synth import likelihood
+from plans_py.synth.prior import ProgramPrior
 
 KINDS = ((While, "WHILE"), (Repeat, "REPEAT"), (IfElse, "IFELSE"), (If, "IF"))
 
@@ -64,25 +69,32 @@ def shape_difference(truth: Counter[str], ours: Counter[str]) -> str:
     return "truth " + " ".join(parts) if parts else "same control"
 
 
+def score(program: Program, prior: ProgramPrior, posterior: bool, seen: int, vocab: Vocabulary) -> float:
+    """The prior's log-probability of `program`, plus with `posterior` the log-likelihood of `seen` worlds."""
+    fit = likelihood.log_likelihood(program, seen, vocab) if posterior else 0.0
+    return prior.log_prob(program) + fit
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("dataset", type=Path)
     parser.add_argument("solutions", type=Path)
     parser.add_argument("results", type=Path)
     parser.add_argument("--prior", type=Path, help="prior.json: also compare the prior's scores")
+    parser.add_argument("--posterior", action="store_true",
+                        help="with --prior: compare `--choose posterior` scores (prior and likelihood) instead")
     parser.add_argument("--examples", type=int, default=3)
     args = parser.parse_args()
-    prior = None
-    if args.prior is not None:
-        from plans_py.synth.prior import ProgramPrior
-
-        prior = ProgramPrior.load(args.prior)
+    if args.posterior and args.prior is None:
+        parser.error("--posterior needs --prior")
+    prior = None if args.prior is None else ProgramPrior.load(args.prior)
     rows = {row["id"]: row for row in json.loads(args.results.read_text())["programs"]}
-    programs = {}
+    programs, kept = {}, {}
     for line in args.solutions.read_text().splitlines():
         record = json.loads(line)
         if "id" in record and record.get("program"):
             programs[record["id"]] = record["program"]
+            kept[record["id"]] = len(record["kept_demos"])
     classes: dict[str, Counter[str]] = defaultdict(Counter)
     examples: dict[tuple[str, str], list[str]] = defaultdict(list)
     prior_prefers_truth: Counter[str] = Counter()
@@ -99,7 +111,8 @@ def main() -> None:
             if verdict == "equivalent":
                 reachable = any(program_equal(form, truth, vocab) for form in surface_forms(ours, vocab))
                 name = "equivalent, form reachable" if reachable else "equivalent, form not reachable"
-            if prior is not None and prior.log_prob(truth) > prior.log_prob(ours):
+            if prior is not None and score(truth, prior, args.posterior, kept[program_id], vocab) > score(
+                    ours, prior, args.posterior, kept[program_id], vocab):
                 prior_prefers_truth[name] += 1
             shape = shape_difference(control(truth.body), control(ours.body))
             classes[name][shape] += 1
@@ -110,7 +123,8 @@ def main() -> None:
     print(f"\n`python {' '.join(sys.argv)}`\n")
     print(f"{total} programs, {correct} execution-correct, {program} program-correct, "
           f"{correct - program} execution-correct but not program-correct:\n")
-    prior_column = " the prior scores the truth above ours |" if prior is not None else ""
+    scorer = "the prior and likelihood score" if args.posterior else "the prior scores"
+    prior_column = f" {scorer} the truth above ours |" if prior is not None else ""
     print(f"| class | programs | % of all |{prior_column} how the control statements differ (programs) |")
     print("|---|---|---|" + ("---|" if prior is not None else "") + "---|")
     for name, shapes in sorted(classes.items(), key=lambda item: -sum(item[1].values())):

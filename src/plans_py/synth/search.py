@@ -134,43 +134,59 @@ def _choose(ladder: tuple[Sketch, ...], first_step: int, first: FilledSketch, de
     A later step is asked only when its shape (its if/while slots in order) is new: the Karel ladder's
     nine one-loop sketches differ only in the bound of the block before the loop, and asking each of
     them again would mostly find the programs of the first (the first satisfiable one per shape is
-    asked). Every candidate passes `_accept`'s checks; one that fails them is dropped (a wrong model is
-    a backend bug, reported only when no candidate is left). `timing` gets the calls' seconds.
+    asked). With `widest_candidates`, the widest step of every shape found (its last step in the part)
+    is asked too, for programs outside the first step's bounds. Every candidate passes `_accept`'s
+    checks; one that fails them is dropped (a wrong model is a backend bug, reported only when no
+    candidate is left). `timing` gets the calls' seconds.
     """
     profile = config.profile
     programs: dict[str, Program] = {}  # by string, in the order found
-    rejected: dict | None = None
+    rejected: list[dict] = []  # the lines of models that failed the checks
     limit_cost = ladder[first_step].cost + profile.extra_cost
-    shapes_found = {_shape(ladder[first_step])}
-    # The fallback (nested) sketches are asked only when the ladder proper was unsat, and the other way
-    # round a fallback step never asks the ladder's cheaper steps again.
-    for step_index in range(first_step, profile.part(config.env, first_step).stop):
-        sketch = ladder[step_index]
-        later = step_index > first_step
-        if sketch.cost > limit_cost or (later and (_shape(sketch) in shapes_found or profile.extra_candidates < 1)):
-            continue
+    shapes_found = {_shape(ladder[first_step]): first_step}  # shape -> the first step asked for it
+    part = profile.part(config.env, first_step)
+    asked: set[int] = set()
+
+    def ask(step: int, wanted: int, known: tuple[FilledSketch, ...] = ()) -> bool:
+        """Ask `ladder[step]` for `wanted` programs not found yet; whether it gave any."""
+        asked.add(step)
+        sketch = ladder[step]
         # What is already found and fits this sketch is excluded, so the calls go to new programs.
-        known = () if later else (first,)
         found_here = [fill_for(program, sketch, config.vocab) for program in programs.values()]
         query = Query(sketch, demos, config.vocab.num_actions, config.vocab.num_perceptions, profile.max_iterations,
                       tuple(f for f in found_here if f is not None) + known)
-        wanted = profile.extra_candidates if later else profile.candidates - 1
         answer = backend.candidates(query, wanted, config.timeout_s)
         if answer.calls:
             timing["longest_call_s"] = max(timing["longest_call_s"], *answer.calls)
             timing["total_solver_s"] += sum(answer.calls)
         if answer.status == "timeout" or (answer.status == "sat" and not answer.complete and answer.message):
             timeouts.append(f"{sketch.name} (candidates)")
-        if answer.fills:
-            shapes_found.add(_shape(sketch))
         for filled in known + answer.fills:
             line = _accept(filled, demos, config, [])
             if line["status"] != "solved":
-                rejected = rejected or line
+                rejected.append(line)
                 continue
             programs.setdefault(line["program"], parse(line["program"], config.vocab))
+        return bool(answer.fills)
+
+    # The fallback (nested) sketches are asked only when the ladder proper was unsat, and the other way
+    # round a fallback step never asks the ladder's cheaper steps again.
+    for step in range(first_step, part.stop):
+        sketch = ladder[step]
+        if step == first_step:
+            ask(step, profile.candidates - 1, (first,))
+        elif (sketch.cost <= limit_cost and _shape(sketch) not in shapes_found and profile.extra_candidates > 0
+              and ask(step, profile.extra_candidates)):
+            shapes_found[_shape(sketch)] = step
+    if profile.widest_candidates > 0:
+        # The widest step of each shape found, after all the steps above, so that what they found is
+        # excluded and the calls go to programs that only the wider block bounds can write.
+        for shape in sorted(shapes_found, key=shapes_found.__getitem__):
+            widest = max(step for step in part if _shape(ladder[step]) == shape)
+            if widest not in asked:
+                ask(widest, profile.widest_candidates)
     if not programs:
-        return rejected or {"status": "error", "message": "no candidate survived the checks"}
+        return rejected[0] if rejected else {"status": "error", "message": "no candidate survived the checks"}
     choice = choose(list(programs.values()), demos, config.vocab, config.choose, config.prior, dropped)
     message = f"timed out before success: {', '.join(timeouts)}" if timeouts else None
     return {"status": "solved", "program": to_string(choice.program), "message": message,

@@ -147,6 +147,11 @@ class Profile:
     candidates: int = 1
     extra_cost: int = 0
     extra_candidates: int = 0
+    # Programs asked for, beyond those found, from the widest sketch of every shape found (the last
+    # step of that shape in the part: the Karel one-loop family's `0_if_1_while_length_20`), whose
+    # looser block bounds hold programs the first satisfiable step of the shape cannot write, such as
+    # a loop after a longer prefix. 0: not asked.
+    widest_candidates: int = 0
     # Sketches tried, in their order, only after every step of `ladders` is unsat (or timed out) on a
     # filter step: plans-py's nested ladder. They come last in `ladder(env)`; candidates are collected
     # within the part (`part(env, step)`) of the first satisfiable step, never across the two.
