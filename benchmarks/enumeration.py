@@ -2,7 +2,7 @@
 
     python benchmarks/enumeration.py DATASET OUT --prior PRIOR.json [--split val] [--first 1000]
         [--choose posterior,prior] [--workers 2]
-        [--variants "today=;widest8=widest_candidates=8;more=candidates=16,extra_candidates=4"]
+        [--variants "before=widest_candidates=0;widest8=widest_candidates=8"]
 
 On the first N programs of DATASET's SPLIT (the validation split by default, so that settings are not
 chosen on the test split), with ground-truth specs (`plans infer --oracle`, k = 10), every variant
@@ -63,7 +63,7 @@ def main() -> None:
     parser.add_argument("--choose", default="posterior,prior")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--timeout", type=float, default=30.0)
-    parser.add_argument("--variants", default="today=;widest8=widest_candidates=8")
+    parser.add_argument("--variants", default="before=widest_candidates=0;widest8=widest_candidates=8")
     args = parser.parse_args()
     variants = parse_variants(args.variants)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -7,11 +7,15 @@ Three setups solve the first n programs one after the other in one process (warm
 program of warm-up each, outside the measurement):
 
 * `rosette-before`: z3's own strategy (`$PLANS_ROSETTE_Z3_TACTIC=default`) and candidates asked as
-  separate queries, each excluding the fillings found before (`backend.enumerate_candidates`): the
-  Rosette backend up to 2026-12-20;
+  separate queries, each excluding the fillings found before (`backend.enumerate_candidates`), every
+  ladder step asked: the Rosette backend up to 2026-12-20;
 * `rosette`: today's default, z3's `tactic.default_tactic` set to the z3 backend's preprocessing and
-  candidates in one query with a (limit N) field (docs/synthesizer.md, "Backends");
-* `z3`: the in-process backend.
+  candidates in one query with a (limit N) field (docs/synthesizer.md, "Backends"), and the ladder
+  steps that plans_py.synth.prune rules out skipped;
+* `z3`: the in-process backend;
+* `rosette-unpruned`, `z3-unpruned`: the same, asking every ladder step (`SearchConfig.prune` off).
+
+By default the last four run (--setups picks others).
 
 Per setup: mean and max over programs of the longest solver call, mean total solver seconds per
 program, wall seconds, statuses; then how many programs each pair of Rosette setups answers with
@@ -23,6 +27,7 @@ the test split are written first. Run it alone on the machine: the figures are t
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import tempfile
@@ -82,11 +87,15 @@ def rosette_with(tactic: str) -> RosetteBackend:
             os.environ[TACTIC_VARIABLE] = saved
 
 
+# name -> (the backend, whether the search skips the steps plans_py.synth.prune rules out)
 SETUPS = {
-    "rosette-before": lambda: AskAgain(rosette_with("default")),
-    "rosette": lambda: rosette_with("preprocess"),
-    "z3": Z3Backend,
+    "rosette-before": (lambda: AskAgain(rosette_with("default")), False),
+    "rosette-unpruned": (lambda: rosette_with("preprocess"), False),
+    "rosette": (lambda: rosette_with("preprocess"), True),
+    "z3-unpruned": (Z3Backend, False),
+    "z3": (Z3Backend, True),
 }
+DEFAULT_SETUPS = "rosette-unpruned,rosette,z3-unpruned,z3"
 
 
 def main() -> None:
@@ -99,7 +108,7 @@ def main() -> None:
     parser.add_argument("--prior", type=Path, help="prior.json (for --choose prior or vote)")
     parser.add_argument("--filter", default="none")
     parser.add_argument("--timeout", type=float, default=30.0)
-    parser.add_argument("--setups", default=",".join(SETUPS), help=f"comma-separated, of {', '.join(SETUPS)}")
+    parser.add_argument("--setups", default=DEFAULT_SETUPS, help=f"comma-separated, of {', '.join(SETUPS)}")
     args = parser.parse_args()
     if args.specs is None:
         args.specs = Path(tempfile.mkdtemp()) / "oracle.h5"
@@ -118,10 +127,11 @@ def main() -> None:
     results: dict[str, list[dict]] = {}
     walls: dict[str, float] = {}
     for name in names:
-        backend = SETUPS[name]()
-        solve_program(program_specs[0], backend, config)  # warm-up: the worker's start, z3's load
+        make, prune = SETUPS[name]
+        backend, setup = make(), dataclasses.replace(config, prune=prune)
+        solve_program(program_specs[0], backend, setup)  # warm-up: the worker's start, z3's load
         start = time.perf_counter()
-        results[name] = [solve_program(spec, backend, config) for spec in program_specs]
+        results[name] = [solve_program(spec, backend, setup) for spec in program_specs]
         walls[name] = time.perf_counter() - start
         backend.close()
         print(f"[{name}] done in {walls[name]:.1f} s", file=sys.stderr)
@@ -129,8 +139,9 @@ def main() -> None:
     print(f"{len(program_specs)} programs of {args.specs}, profile {args.profile}, choose {args.choose}, "
           f"filter {args.filter}")
     print("\n".join(timing_table(results, walls)))
-    if "rosette-before" in walls and "rosette" in walls:
-        print(f"rosette-before / rosette wall time: {walls['rosette-before'] / walls['rosette']:.2f}x")
+    for before, after in (("rosette-before", "rosette"), ("rosette-unpruned", "rosette"), ("z3-unpruned", "z3")):
+        if before in walls and after in walls:
+            print(f"{before} / {after} wall time: {walls[before] / walls[after]:.2f}x")
 
     def correct(r: dict) -> bool:
         return r.get("program") is not None and program_equal(parse(r["program"], vocab), truth[r["id"]], vocab)

@@ -117,6 +117,31 @@ def test_the_prior_picks_the_generators_surface_form():
     assert choose([program], demos, KAREL, "first", folded).program == program
 
 
+def test_forms_are_checked_lazily_with_the_answer_of_checking_them_all():
+    """The likeliest form fails the kept demo (its complement rewrite needs noMarkersPresent to be the
+    negation of markersPresent, which these perceptions are not): `choose` runs the demos on the ranked
+    forms only until two pass, and must answer as if every form had been checked first."""
+    from plans_py.dsl.rewrites import check_forms, surface_forms
+    from plans_py.dsl.syntax import to_string
+    from plans_py.synth.backend import make_demos
+    from plans_py.synth.choice import choose
+
+    program = parse("DEF run m( IFELSE c( markersPresent c) i( pickMarker i) ELSE e( putMarker e) m)", KAREL)
+    seen = [False, False, False, True, True]  # markersPresent and noMarkersPresent both true
+    demos = make_demos([((KAREL.actions.index("pickMarker"),), [seen, seen])])
+    prior = _prior_of(["DEF run m( IFELSE c( noMarkersPresent c) i( putMarker i) ELSE e( pickMarker e) m)"] * 20
+                      + [to_string(program)] * 5 + ["DEF run m( putMarker m)"])
+    forms = surface_forms(program, KAREL)
+    passing = check_forms(forms, KAREL, demos)
+    best_of_all = max(forms, key=prior.log_prob)
+    assert best_of_all not in passing  # the case this test is about
+    ranked = sorted(passing, key=lambda form: -prior.log_prob(form))  # stable: found order among ties
+    picked = choose([program], demos, KAREL, "prior", prior)
+    assert picked.program == ranked[0]
+    assert picked.log_prob == prior.log_prob(ranked[0]) and picked.runner_up_log_prob == prior.log_prob(ranked[1])
+    assert picked.forms == len({to_string(form) for form in forms})  # every distinct form was scored
+
+
 def test_choose_prior_end_to_end_is_deterministic_and_fits_the_demos(oracle, first_programs, tmp_path):
     from plans_py.formats.specs import Specs
 

@@ -20,6 +20,7 @@ from plans_py.envs import karel
 from plans_py.formats.specs import DemoSpec, ProgramSpec
 from plans_py.synth.backend import Query, enumerate_candidates, make_demos
 from plans_py.synth.filtering import FilterConfig
+from plans_py.synth.prune import may_fit
 from plans_py.synth.rosette_backend import RosetteBackend, decode_answer, encode_fill, encode_query, rosette_available
 from plans_py.synth.search import SearchConfig, solve_program
 from plans_py.synth.sketches import (
@@ -398,11 +399,14 @@ def test_plans_py_finds_a_while_holding_an_if_that_the_paper_ladder_cannot_expre
     program = parse(record["program"], KAREL)
     for demo in while_if_spec.demos:
         assert consistent(program, KAREL, demo.actions, demo.perception_lists())
-    # every paper step was asked (and unsat) before the first nested one
-    assert backend.asked[:paper_steps] == [s.name for s in PROFILES["paper"].ladder("karel")]
+    # every paper step was asked (and unsat) before the first nested one, but those that
+    # plans_py.synth.prune rules out without a call (the straight line, at least: the demos differ)
+    demos = make_demos([(d.actions, d.perception_lists()) for d in while_if_spec.demos])
+    askable = [s.name for s in PROFILES["paper"].ladder("karel") if may_fit(s, demos, None)]
+    assert len(askable) < paper_steps and backend.asked[:len(askable)] == askable
     # candidates come from the later nested steps too, one query per shape: a while holding an if is a
     # shape of its own, not the while holding a while that is satisfiable first
-    assert record["sketch"] == "while{while}" and "while{if}" in backend.asked[paper_steps + 1:]
+    assert record["sketch"] == "while{while}" and "while{if}" in backend.asked[len(askable) + 1:]
     assert record["candidates"] > 1
     # the record's timings count the candidate calls too
     assert record["total_solver_s"] == pytest.approx(sum(backend.seconds))

@@ -46,7 +46,7 @@ WITH_NEIGHBOURS = frozenset({"vote", "posterior"})  # the choices that add loop 
 @dataclass(frozen=True)
 class Choice:
     program: Program
-    forms: int  # surface forms scored (1 with `first`)
+    forms: int  # distinct surface forms scored (1 with `first`); only the best are run on the demonstrations
     log_prob: float | None  # the chosen program's score: its log-probability under the prior (with
     # `posterior`, plus the log-likelihood of the kept demonstrations' worlds), if a prior is given
     runner_up_log_prob: float | None  # the best other form's, with more than one form
@@ -74,16 +74,29 @@ def choose(programs: Sequence[Program], demos: Sequence[Demo], vocab: Vocabulary
     votes = [agreeing(p, vocab, dropped) if mode in WITH_NEIGHBOURS else 0 for p in programs]  # 0 with `prior`
     # A surface form behaves as its candidate, so the likelihood is the candidate's.
     fit = [likelihood.log_likelihood(p, len(demos), vocab) if mode == "posterior" else 0.0 for p in programs]
-    # (votes, score, form): by string, first occurrence kept, so candidate order breaks ties
+    # (votes, score, form) of every distinct form: by string, first occurrence kept, so candidate order
+    # breaks ties. Whether a form reproduces the kept demonstrations is a property of its text, so the
+    # check (check_forms) can wait until the ranking reaches the form: it runs best first until the
+    # winner and the runner-up are known, and most forms never need their demonstrations run.
     scored: dict[str, tuple[int, float, Program]] = {}
     for program, vote, log_fit in zip(programs, votes, fit, strict=True):
-        for form in check_forms(surface_forms(program, vocab), vocab, pairs):
-            scored.setdefault(to_string(form), (vote, prior.log_prob(form) + log_fit, form))
+        for form in surface_forms(program, vocab):
+            key = to_string(form)
+            if key not in scored:
+                scored[key] = (vote, prior.log_prob(form) + log_fit, form)
     # A stable sort on the score alone keeps the found order among equal scores.
     ranked = sorted(scored.values(), key=lambda item: (-item[0], -item[1]))
-    _, best_score, best = ranked[0]
-    runner_up = ranked[1][1] if len(ranked) > 1 else None
-    return Choice(best, len(ranked), best_score, runner_up)
+    passing: list[tuple[int, float, Program]] = []
+    for item in ranked:
+        if check_forms((item[2],), vocab, pairs):
+            passing.append(item)
+            if len(passing) == 2:
+                break
+    if not passing:
+        raise ValueError(f"no surface form of the {len(programs)} candidates reproduces the kept demonstrations")
+    _, best_score, best = passing[0]
+    runner_up = passing[1][1] if len(passing) > 1 else None
+    return Choice(best, len(scored), best_score, runner_up)
 
 
 def agreeing(program: Program, vocab: Vocabulary, demos: Sequence[Demo]) -> int:

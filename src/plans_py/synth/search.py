@@ -1,6 +1,9 @@
 """The search for one program: the filter loop outside, the sketch ladder inside (Algorithms 1-2).
 
-The first satisfiable (filter step, ladder step) wins, so keeping more demonstrations is preferred
+A ladder step that cannot fit the kept demonstrations for a reason plain to see (the straight-line
+sketch when two demos differ, a one-loop sketch when no common prefix and suffix leave a repeated
+body, plans_py.synth.prune) is skipped as unsat without a solver call. The first satisfiable (filter
+step, ladder step) wins, so keeping more demonstrations is preferred
 over a cheaper sketch, as in the paper. A ladder step that times out is skipped (its answer is
 unknown) and the search goes on; if nothing is found the program's status is "timeout" when any step
 timed out, "unsat" otherwise. A backend error ends the search for that program with "error".
@@ -38,6 +41,7 @@ from plans_py.synth.backend import Backend, Demo, Query, make_demos
 from plans_py.synth.choice import WITH_NEIGHBOURS, choose
 from plans_py.synth.filtering import FilterConfig, filter_steps
 from plans_py.synth.prior import ProgramPrior  # noqa: TC001 (a field type)
+from plans_py.synth.prune import may_fit
 from plans_py.synth.sketches import (
     Actions,
     FilledSketch,
@@ -63,6 +67,9 @@ class SearchConfig:
     timeout_s: float = 60.0
     choose: str = "first"  # one of CHOICES (plans_py.synth.choice)
     prior: ProgramPrior | None = None  # required by the choices of NEEDS_PRIOR
+    # Skip the ladder steps that plans_py.synth.prune rules out (they are unsat); False asks the solver
+    # anyway, which gives the same answers more slowly (benchmarks/rosette_speed.py compares the two).
+    prune: bool = True
 
 
 def solve_program(spec: ProgramSpec, backend: Backend, config: SearchConfig) -> dict:
@@ -93,6 +100,8 @@ def solve_program(spec: ProgramSpec, backend: Backend, config: SearchConfig) -> 
         demos = make_demos([(spec.demos[i].actions, spec.demos[i].perception_lists()) for i in step.kept])
         for ladder_step in part:
             sketch = ladder[ladder_step]
+            if config.prune and not may_fit(sketch, demos, config.profile.max_iterations):
+                continue  # unsat, told without a solver call (plans_py.synth.prune)
             query = Query(sketch, demos, config.vocab.num_actions, config.vocab.num_perceptions,
                           config.profile.max_iterations)
             outcome = backend.solve(query, config.timeout_s)
@@ -151,6 +160,8 @@ def _choose(ladder: tuple[Sketch, ...], first_step: int, first: FilledSketch, de
         """Ask `ladder[step]` for `wanted` programs not found yet; whether it gave any."""
         asked.add(step)
         sketch = ladder[step]
+        if config.prune and not may_fit(sketch, demos, profile.max_iterations):
+            return False
         # What is already found and fits this sketch is excluded, so the calls go to new programs.
         found_here = [fill_for(program, sketch, config.vocab) for program in programs.values()]
         query = Query(sketch, demos, config.vocab.num_actions, config.vocab.num_perceptions, profile.max_iterations,

@@ -301,6 +301,9 @@ PLANS2020_MAX_ITERATIONS = 4  # L = 3: the body runs at most L + 1 times
 PLANS_PY_CANDIDATES = 8  # distinct programs per satisfiable ladder step (benchmarks/choice.py)
 PLANS_PY_EXTRA_COST = 1  # one more if/while than the first satisfiable step: a loop can beat its unrolling
 PLANS_PY_EXTRA_CANDIDATES = 2  # per later step: a taste of each other shape, not all its variations
+# From the widest sketch of each shape found: a loop after a longer prefix than the first satisfiable
+# step's. Chosen on the Karel validation split (benchmarks/enumeration.py; docs/synthesizer.md)
+PLANS_PY_WIDEST_CANDIDATES = 8
 
 PROFILES: dict[str, Profile] = {
     "paper": Profile(
@@ -315,7 +318,8 @@ PROFILES: dict[str, Profile] = {
     "plans-py": Profile(
         "plans-py", {"karel": karel_ladder(PAPER_KAREL_BODY_MAX), "vizdoom": vizdoom_ladder(3)},
         max_iterations=None, verify_with_dsl=True, candidates=PLANS_PY_CANDIDATES, extra_cost=PLANS_PY_EXTRA_COST,
-        extra_candidates=PLANS_PY_EXTRA_CANDIDATES, fallback={env: nested_ladder(env) for env in NESTED_BOUNDS},
+        extra_candidates=PLANS_PY_EXTRA_CANDIDATES, widest_candidates=PLANS_PY_WIDEST_CANDIDATES,
+        fallback={env: nested_ladder(env) for env in NESTED_BOUNDS},
     ),
 }
 
