@@ -27,6 +27,8 @@ from plans_py.synth.sketches import Actions, IfSlot, Sketch, WhileSlot
 
 def may_fit(sketch: Sketch, demos: Sequence[Demo], max_iterations: int | None) -> bool:
     """False only when no filling of `sketch` reproduces every demo (in `run_filled`'s semantics)."""
+    if not demos:
+        return True  # nothing to rule anything out with
     slots = sketch.slots
     kinds = tuple(type(slot) for slot in slots)
     actions = [d.actions for d in demos]
