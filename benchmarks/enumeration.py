@@ -83,11 +83,13 @@ def main() -> None:
                 # The workers get the profile inside the search config, so the override reaches them.
                 sketches.PROFILES[PROFILE] = dataclasses.replace(base, **fields)
                 start = time.perf_counter()
-                run_solve(specs, solutions, "z3", profile=PROFILE, filter_config=FilterConfig("none"),
-                          workers=args.workers, timeout_s=args.timeout, ids=ids, choose=choose,
-                          prior_path=args.prior)
+                try:
+                    run_solve(specs, solutions, "z3", profile=PROFILE, filter_config=FilterConfig("none"),
+                              workers=args.workers, timeout_s=args.timeout, ids=ids, choose=choose,
+                              prior_path=args.prior)
+                finally:
+                    sketches.PROFILES[PROFILE] = base
                 wall = time.perf_counter() - start
-                sketches.PROFILES[PROFILE] = base
                 plans("evaluate", str(args.dataset), str(solutions), "--split", args.split, "--no-semantic",
                       "--out", str(results))
             rows.append((name, fields, choose, wall, solutions, results))
