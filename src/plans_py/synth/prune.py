@@ -35,11 +35,11 @@ def may_fit(sketch: Sketch, demos: Sequence[Demo], max_iterations: int | None) -
     if kinds == (Actions,):
         return len(set(actions)) == 1 and len(actions[0]) <= slots[0].max_len
     if kinds == (Actions, WhileSlot, Actions):
-        return any(_loop_fits(demos, i, j, slots[1].body_max, max_iterations)
-                   for i, j in _splits(actions, slots[0].max_len, slots[2].max_len))
+        splits = _splits(actions, slots[0].max_len, slots[2].max_len)
+        return any(_loop_fits(demos, i, j, slots[1].body_max, max_iterations) for i, j in splits)
     if kinds == (Actions, IfSlot, Actions):
-        return any(_if_fits(demos, i, j, slots[1].branch_max) for i, j in _splits(actions, slots[0].max_len,
-                                                                                    slots[2].max_len))
+        splits = _splits(actions, slots[0].max_len, slots[2].max_len)
+        return any(_if_fits(demos, i, j, slots[1].branch_max) for i, j in splits)
     return True
 
 

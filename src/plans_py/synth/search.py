@@ -152,13 +152,12 @@ def _choose(ladder: tuple[Sketch, ...], first_step: int, first: FilledSketch, de
     programs: dict[str, Program] = {}  # by string, in the order found
     rejected: list[dict] = []  # the lines of models that failed the checks
     limit_cost = ladder[first_step].cost + profile.extra_cost
-    shapes_found = {_shape(ladder[first_step]): first_step}  # shape -> the first step asked for it
+    # shape -> the step whose candidates it came from, in the order found
+    shapes_found = {_shape(ladder[first_step]): first_step}
     part = profile.part(config.env, first_step)
-    asked: set[int] = set()
 
     def ask(step: int, wanted: int, known: tuple[FilledSketch, ...] = ()) -> bool:
         """Ask `ladder[step]` for `wanted` programs not found yet; whether it gave any."""
-        asked.add(step)
         sketch = ladder[step]
         if config.prune and not may_fit(sketch, demos, profile.max_iterations):
             return False
@@ -191,10 +190,11 @@ def _choose(ladder: tuple[Sketch, ...], first_step: int, first: FilledSketch, de
             shapes_found[_shape(sketch)] = step
     if profile.widest_candidates > 0:
         # The widest step of each shape found, after all the steps above, so that what they found is
-        # excluded and the calls go to programs that only the wider block bounds can write.
-        for shape in sorted(shapes_found, key=shapes_found.__getitem__):
+        # excluded and the calls go to programs that only the wider block bounds can write. Steps of a
+        # shape after the one it was found at were never asked, so only that one is skipped here.
+        for shape, found_at in list(shapes_found.items()):
             widest = max(step for step in part if _shape(ladder[step]) == shape)
-            if widest not in asked:
+            if widest != found_at:
                 ask(widest, profile.widest_candidates)
     if not programs:
         return rejected[0] if rejected else {"status": "error", "message": "no candidate survived the checks"}
