@@ -7,7 +7,7 @@
 On the first N programs of DATASET's SPLIT (the validation split by default, so that settings are not
 chosen on the test split), with ground-truth specs (`plans infer --oracle`, k = 10), every variant
 NAME=FIELD=VALUE,... replaces those fields of the `plans-py` profile (plans_py.synth.sketches.Profile:
-candidates, extra_cost, extra_candidates, widest_candidates), solves with the Z3 backend for every
+candidates, extra_cost, extra_candidates, widest_candidates, likelihood_weight), solves with the Z3 backend for every
 --choose, and is evaluated (`plans evaluate`, canonical program accuracy, no semantic check). Prints one
 markdown table: execution, program and sequence accuracy, mean candidates, mean solver seconds per
 program and the solve wall time, all measured in this one run. Everything lands in OUT and a finished
@@ -32,19 +32,21 @@ from plans_py.synth.runner import run_solve
 
 PROFILE = "plans-py"
 INT_FIELDS = ("candidates", "extra_cost", "extra_candidates", "widest_candidates")
+FLOAT_FIELDS = ("likelihood_weight",)
 
 
-def parse_variants(text: str) -> list[tuple[str, dict[str, int]]]:
+def parse_variants(text: str) -> list[tuple[str, dict[str, int | float]]]:
     """"a=;b=widest_candidates=8,candidates=16" -> [("a", {}), ("b", {...})], with the fields checked."""
     variants = []
     for item in filter(None, text.split(";")):
         name, _, assignments = item.partition("=")
-        fields = {}
+        fields: dict[str, int | float] = {}
         for assignment in filter(None, assignments.split(",")):
             key, _, value = assignment.partition("=")
-            if key not in INT_FIELDS:
-                raise SystemExit(f"--variants {name}: unknown field {key!r}; expected one of {', '.join(INT_FIELDS)}")
-            fields[key] = int(value)
+            if key not in INT_FIELDS + FLOAT_FIELDS:
+                raise SystemExit(f"--variants {name}: unknown field {key!r}; expected one of "
+                                 f"{', '.join(INT_FIELDS + FLOAT_FIELDS)}")
+            fields[key] = int(value) if key in INT_FIELDS else float(value)
         variants.append((name, fields))
     return variants
 

@@ -116,9 +116,11 @@ def test_solve_variants_side_by_side(tmp_path):
     command = by_name["solve oracle_k10_none"].command
     assert command[command.index("--choose") + 1] == "vote"
     assert command[command.index("--prior") + 1] == str(run_dir / "prior.json")
-    # a posterior too, on Karel only: the generator's likelihood is modelled for Karel
-    text = '[experiment]\nseeds = []\n{}[infer]\noracle = true\n[solve]\nvariants = ["plans-py:posterior"]\n'
-    posterior = load_config(write(tmp_path, text.format("")))
-    assert "prior" in [s.name for s in stages(posterior, run_dir)]
-    with pytest.raises(ConfigError, match="posterior.*needs env karel.*not 'vizdoom'"):
-        load_config(write(tmp_path, text.format('env = "vizdoom"\n')))
+    # a posterior and bayes too, on Karel only: the generator's likelihood is modelled for Karel
+    for mode in ("posterior", "bayes"):
+        text = ('[experiment]\nseeds = []\n{}[infer]\noracle = true\n[solve]\n'
+                f'variants = ["plans-py:{mode}"]\n')
+        posterior = load_config(write(tmp_path, text.format("")))
+        assert "prior" in [s.name for s in stages(posterior, run_dir)]
+        with pytest.raises(ConfigError, match=f"{mode}.*needs env karel.*not 'vizdoom'"):
+            load_config(write(tmp_path, text.format('env = "vizdoom"\n')))

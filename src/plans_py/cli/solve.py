@@ -37,7 +37,8 @@ from plans_py.synth.sketches import PROFILES
               "of all candidates and their rewritten surface forms under --prior; or vote: the candidate (or its "
               "IF/WHILE neighbour) that most of the seen demos the filter dropped agree with, then --prior; or "
               "posterior (Karel): vote, with --prior times how likely demo2program's generator was to draw the "
-              "kept demos' worlds for each program (docs/synthesizer.md).")
+              "kept demos' worlds for each program; or bayes (Karel): the posterior's program likeliest to reproduce "
+              "unseen demos, grouping the candidates that behave alike (docs/synthesizer.md).")
 @click.option("--prior", "prior_path", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
               help="A program prior made by `plans prior DATASET --out PRIOR.json` (for every --choose but first).")
 @click.option("--workers", type=click.IntRange(1), default=1, show_default=True, help="Programs solved in parallel.")

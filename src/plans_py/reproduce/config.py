@@ -31,7 +31,7 @@ from plans_py.executors import LOCAL, ExecutorError, ExecutorSpec
 from plans_py.formats.dataset import DATA_FILE, GENERATION_INFO
 from plans_py.formats.run_layout import RunLayout
 from plans_py.synth import likelihood
-from plans_py.synth.choice import CHOICES
+from plans_py.synth.choice import CHOICES, NEEDS_LIKELIHOOD
 from plans_py.synth.filtering import FILTER_MODES
 from plans_py.synth.prior import KINDS as PRIOR_KINDS
 from plans_py.synth.runner import BACKENDS as SOLVER_BACKENDS
@@ -156,9 +156,9 @@ def load_config(path: str | Path) -> ExperimentConfig:
     variants = _variants(path, solve)
     env = expect_choice(experiment, "env", ENVS, "karel")
     modelled = likelihood.ENVIRONMENTS
-    if any(choose == "posterior" for _, choose in variants) and benchmark_environment(env) not in modelled:
-        raise ConfigError(f"{solve.where('variants')}: a ':posterior' variant needs env {' or '.join(modelled)} "
-                          f"(the generator's likelihood is modelled for it only), not {env!r}")
+    if any(choose in NEEDS_LIKELIHOOD for _, choose in variants) and benchmark_environment(env) not in modelled:
+        raise ConfigError(f"{solve.where('variants')}: a ':posterior' or ':bayes' variant needs env "
+                          f"{' or '.join(modelled)} (the generator's likelihood is modelled for it only), not {env!r}")
     # An empty list trains no network: an oracle-only experiment (the ceiling of the pipeline).
     seeds = expect_int_list(experiment, "seeds", [0], minimum=0)
     oracle = expect_bool(infer, "oracle", True)

@@ -22,14 +22,26 @@ duplicated, a negated condition). Two ways to pick:
 * `posterior` - `vote`, with the prior times the likelihood of the kept demonstrations' worlds under
   demo2program's generator in place of the prior alone (plans_py.synth.likelihood): a program that
   accepts fewer random worlds explains the same demonstrations better. Karel only.
+* `bayes` - the form with the highest expected score on the three accuracies, reading the posterior's
+  scores as the probability of each listed form being the program that wrote the demonstrations (the
+  most voted forms only, normalised over them). Program and sequence accuracy ask for that program's
+  canonical form or tokens: their expectation is the mass of the form's canonical class, and the
+  form's own. Execution accuracy asks only that the unseen demonstrations be reproduced: candidates
+  that do the same on every random world of the likelihood form a group, and a form's expected
+  execution accuracy is the sum, over every group, of its mass times the chance that the form's group
+  reproduces 5 unseen demos of it (plans_py.synth.likelihood.agreement). Where the likeliest form is
+  a specific program and likely programs that disagree with it on some worlds share a more general
+  behaviour, `posterior` bets on the one, and `bayes` weighs both bets. Karel only.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 from plans_py.dsl.ast import Block, If, IfElse, Program, Repeat, Stmt, While
+from plans_py.dsl.canonical import canonical_classes
 from plans_py.dsl.rewrites import check_forms, surface_forms
 from plans_py.dsl.semantics import Budget, compile_program, consistent
 from plans_py.dsl.syntax import to_string
@@ -38,9 +50,11 @@ from plans_py.synth import likelihood
 from plans_py.synth.backend import Demo
 from plans_py.synth.prior import ProgramPrior
 
-CHOICES = ("first", "prior", "vote", "posterior")
-NEEDS_PRIOR = frozenset({"prior", "vote", "posterior"})  # the choices that score with a program prior
-WITH_NEIGHBOURS = frozenset({"vote", "posterior"})  # the choices that add loop neighbours and count votes
+CHOICES = ("first", "prior", "vote", "posterior", "bayes")
+NEEDS_PRIOR = frozenset({"prior", "vote", "posterior", "bayes"})  # the choices that score with a program prior
+WITH_NEIGHBOURS = frozenset({"vote", "posterior", "bayes"})  # the choices that add loop neighbours and count votes
+NEEDS_LIKELIHOOD = frozenset({"posterior", "bayes"})  # the choices that model the generator (Karel only)
+NEGLIGIBLE_MASS = 1e-9  # `bayes`: relative to the best form's, below which a form's canonical class is not looked up
 
 
 @dataclass(frozen=True)
@@ -53,9 +67,10 @@ class Choice:
 
 
 def choose(programs: Sequence[Program], demos: Sequence[Demo], vocab: Vocabulary, mode: str,
-           prior: ProgramPrior | None, dropped: Sequence[Demo] = ()) -> Choice:
+           prior: ProgramPrior | None, dropped: Sequence[Demo] = (), likelihood_weight: float = 1.0) -> Choice:
     """Pick one of `programs` (non-empty, in the order found), each consistent with `demos`; `dropped`
-    are the seen demonstrations the filter did not keep (used by `vote` only)."""
+    are the seen demonstrations the filter did not keep (used by the choices WITH_NEIGHBOURS);
+    `likelihood_weight` multiplies the generator's log-likelihood (NEEDS_LIKELIHOOD)."""
     if mode not in CHOICES:
         raise ValueError(f"unknown choice {mode!r}; expected one of: {', '.join(CHOICES)}")
     if not programs:
@@ -65,28 +80,34 @@ def choose(programs: Sequence[Program], demos: Sequence[Demo], vocab: Vocabulary
         return Choice(first, 1, None if prior is None else prior.log_prob(first), None)
     if prior is None:
         raise ValueError(f"--choose {mode} needs a prior (plans prior DATASET --out prior.json; --prior prior.json)")
-    if mode == "posterior" and vocab.name not in likelihood.ENVIRONMENTS:
-        raise ValueError(f"--choose posterior models demo2program's {', '.join(likelihood.ENVIRONMENTS)} generator "
+    if mode in NEEDS_LIKELIHOOD and vocab.name not in likelihood.ENVIRONMENTS:
+        raise ValueError(f"--choose {mode} models demo2program's {', '.join(likelihood.ENVIRONMENTS)} generator "
                          f"only, not {vocab.name}")
     pairs = [(d.actions, d.perceptions) for d in demos]
     if mode in WITH_NEIGHBOURS:
         programs = _with_neighbours(programs, vocab, pairs)
     votes = [agreeing(p, vocab, dropped) if mode in WITH_NEIGHBOURS else 0 for p in programs]  # 0 with `prior`
-    # A surface form behaves as its candidate, so the likelihood is the candidate's.
-    fit = [likelihood.log_likelihood(p, len(demos), vocab) if mode == "posterior" else 0.0 for p in programs]
-    # (votes, score, form) of every distinct form: by string, first occurrence kept, so candidate order
-    # breaks ties. Whether a form reproduces the kept demonstrations is a property of its text, so the
-    # check (check_forms) can wait until the ranking reaches the form: it runs best first until the
+    # A surface form behaves as its candidate, so the likelihood (and, for `bayes`, the group) is the
+    # candidate's; candidates that do the same on every random world form one group.
+    runs = [likelihood.outcomes(p, vocab) if mode in NEEDS_LIKELIHOOD else () for p in programs]
+    fit = [-likelihood_weight * len(demos) * math.log(likelihood.rate(r)) if mode in NEEDS_LIKELIHOOD else 0.0
+           for r in runs]
+    groups = {r: i for i, r in reversed(list(enumerate(runs)))}  # outcomes -> the first candidate with them
+    # (votes, score, form, group) of every distinct form: by string, first occurrence kept, so candidate
+    # order breaks ties. Whether a form reproduces the kept demonstrations is a property of its text, so
+    # the check (check_forms) can wait until the ranking reaches the form: it runs best first until the
     # winner and the runner-up are known, and most forms never need their demonstrations run.
-    scored: dict[str, tuple[int, float, Program]] = {}
-    for program, vote, log_fit in zip(programs, votes, fit, strict=True):
+    scored: dict[str, tuple[int, float, Program, int]] = {}
+    for program, vote, log_fit, run in zip(programs, votes, fit, runs, strict=True):
         for form in surface_forms(program, vocab):
             key = to_string(form)
             if key not in scored:
-                scored[key] = (vote, prior.log_prob(form) + log_fit, form)
+                scored[key] = (vote, prior.log_prob(form) + log_fit, form, groups[run])
     # A stable sort on the score alone keeps the found order among equal scores.
     ranked = sorted(scored.values(), key=lambda item: (-item[0], -item[1]))
-    passing: list[tuple[int, float, Program]] = []
+    if mode == "bayes":
+        ranked = _by_expected_accuracy(ranked, runs, vocab)
+    passing: list[tuple[int, float, Program, int]] = []
     for item in ranked:
         if check_forms((item[2],), vocab, pairs):
             passing.append(item)
@@ -94,9 +115,33 @@ def choose(programs: Sequence[Program], demos: Sequence[Demo], vocab: Vocabulary
                 break
     if not passing:
         raise ValueError(f"no surface form of the {len(programs)} candidates reproduces the kept demonstrations")
-    _, best_score, best = passing[0]
+    best_score, best = passing[0][1], passing[0][2]
     runner_up = passing[1][1] if len(passing) > 1 else None
     return Choice(best, len(scored), best_score, runner_up)
+
+
+def _by_expected_accuracy(ranked: list[tuple[int, float, Program, int]], runs: list[likelihood.Outcomes],
+                          vocab: Vocabulary) -> list[tuple[int, float, Program, int]]:
+    """The most voted forms by expected execution + program + sequence accuracy, best first (ties in
+    `ranked` order), then the rest of `ranked`. A form's mass is exp(score), relative to the best."""
+    top_votes = ranked[0][0]
+    tier = [item for item in ranked if item[0] == top_votes]
+    mass = [math.exp(item[1] - tier[0][1]) for item in tier]
+    group_mass: dict[int, float] = {}
+    for item, m in zip(tier, mass, strict=True):
+        group_mass[item[3]] = group_mass.get(item[3], 0.0) + m
+    execution = {g: sum(m * likelihood.agreement(runs[g], runs[h]) ** likelihood.UNSEEN
+                        for h, m in group_mass.items()) for g in group_mass}
+    # Canonical forms cost time, and a form a billion times less likely than the best adds nothing to
+    # a class's mass that could change the order: those count only their own mass.
+    program = list(mass)
+    weighty = [i for i, m in enumerate(mass) if m >= NEGLIGIBLE_MASS]
+    for members in canonical_classes([tier[i][2] for i in weighty], vocab):
+        for i in members:
+            program[weighty[i]] = sum(mass[weighty[j]] for j in members)
+    expected = [execution[item[3]] + program[i] + mass[i] for i, item in enumerate(tier)]
+    order = sorted(range(len(tier)), key=lambda i: -expected[i])  # stable: ties keep the ranked order
+    return [tier[i] for i in order] + ranked[len(tier):]
 
 
 def agreeing(program: Program, vocab: Vocabulary, demos: Sequence[Demo]) -> int:

@@ -44,6 +44,10 @@ from plans_py.envs.karel import KarelState, KarelWorld
 WORLDS = 500  # initial worlds q is estimated on: a standard error of about 0.02 on q
 WORLD_SEED = 2020  # any fixed seed: the draws only need to be the same for every candidate
 ENVIRONMENTS = ("karel",)  # the vocabularies whose generator's acceptance rule is modelled here
+# A kept demo has min_demo_length to max_demo_length states, the initial one included: one action fewer.
+MIN_ACTIONS = KarelDatasetConfig().min_demo_length - 1
+MAX_ACTIONS = KarelDatasetConfig().max_demo_length - 1
+UNSEEN = KarelDatasetConfig().num_test_demo_per_program  # the unseen demos execution accuracy replays
 
 
 @functools.cache
@@ -57,23 +61,47 @@ def sample_worlds(count: int = WORLDS, seed: int = WORLD_SEED) -> tuple[KarelSta
     )
 
 
-def acceptance_rate(program: Program, vocab: Vocabulary = KAREL, worlds: tuple[KarelState, ...] | None = None) -> float:
-    """q: the smoothed fraction of `worlds` (default `sample_worlds()`) on which `program` gives a demo the
-    generator keeps (no crash, no timeout under the generation-time budget, 7-19 actions)."""
+Outcomes = tuple[tuple[int, ...] | None, ...]  # per world: the actions of a run that neither crashed nor timed out
+
+
+def outcomes(program: Program, vocab: Vocabulary = KAREL, worlds: tuple[KarelState, ...] | None = None) -> Outcomes:
+    """What `program` does on each of `worlds` (default `sample_worlds()`) under the generation-time budget,
+    stopped after the most actions a kept demo has: its actions, or None where it crashes or times out."""
     if vocab.name not in ENVIRONMENTS:
         raise ValueError(f"the acceptance rate is modelled for {', '.join(ENVIRONMENTS)} only, not {vocab.name}")
     worlds = sample_worlds() if worlds is None else worlds
-    config = KarelDatasetConfig()
-    min_actions, max_actions = config.min_demo_length - 1, config.max_demo_length - 1
     compiled = compile_program(program, vocab, Budget.GENERATION)
-    accepted = 0
-    for state in worlds:
-        run = compiled.run(KarelWorld.from_state(state), max_actions=max_actions)
-        accepted += run.ok and len(run.actions) >= min_actions
-    return (accepted + 0.5) / (len(worlds) + 1)
+    runs = (compiled.run(KarelWorld.from_state(state), max_actions=MAX_ACTIONS) for state in worlds)
+    return tuple(run.actions if run.ok else None for run in runs)
+
+
+def accepted(runs: Outcomes) -> list[bool]:
+    """Per world: whether the generator keeps the run as a demo (no crash, no timeout, 7-19 actions)."""
+    return [run is not None and MIN_ACTIONS <= len(run) <= MAX_ACTIONS for run in runs]
+
+
+def rate(runs: Outcomes) -> float:
+    """q from a program's outcomes: the smoothed fraction of worlds it gives a kept demo on."""
+    return (sum(accepted(runs)) + 0.5) / (len(runs) + 1)
+
+
+def acceptance_rate(program: Program, vocab: Vocabulary = KAREL, worlds: tuple[KarelState, ...] | None = None) -> float:
+    """q: the smoothed fraction of `worlds` (default `sample_worlds()`) on which `program` gives a demo the
+    generator keeps (no crash, no timeout under the generation-time budget, 7-19 actions)."""
+    return rate(outcomes(program, vocab, worlds))
 
 
 def log_likelihood(program: Program, seen: int, vocab: Vocabulary = KAREL) -> float:
     """-k log q: the log-probability of `seen` accepted worlds under `program`, up to the worlds' own
     probability (the same for every candidate)."""
     return -seen * math.log(acceptance_rate(program, vocab))
+
+
+def agreement(guess: Outcomes, truth: Outcomes) -> float:
+    """How likely `guess` is to reproduce one unseen demo of `truth`: on the worlds `truth` gives a kept
+    demo on (the worlds its unseen demos are drawn from), the smoothed fraction where `guess` does the
+    same actions; 1 where the two do the same everywhere."""
+    if guess == truth:
+        return 1.0
+    pairs = [(g, t) for g, t, keep in zip(guess, truth, accepted(truth), strict=True) if keep]
+    return (sum(g == t for g, t in pairs) + 0.5) / (len(pairs) + 1)

@@ -24,7 +24,7 @@ from plans_py.locks import exclusive_lock
 from plans_py.provenance import provenance
 from plans_py.synth import likelihood
 from plans_py.synth.backend import Backend
-from plans_py.synth.choice import CHOICES, NEEDS_PRIOR
+from plans_py.synth.choice import CHOICES, NEEDS_LIKELIHOOD, NEEDS_PRIOR
 from plans_py.synth.filtering import FilterConfig
 from plans_py.synth.prior import ProgramPrior
 from plans_py.synth.search import SearchConfig, solve_program
@@ -216,8 +216,8 @@ def _run_solve(
     vocab = vocabulary(env)
     config = SearchConfig(env, vocab, get_profile(profile), filter_config, timeout_s, choose, prior)
     config.profile.ladder(env)  # fail early on an environment without a ladder
-    if choose == "posterior" and env not in likelihood.ENVIRONMENTS:
-        raise ValueError(f"{specs_path}: --choose posterior models demo2program's "
+    if choose in NEEDS_LIKELIHOOD and env not in likelihood.ENVIRONMENTS:
+        raise ValueError(f"{specs_path}: --choose {choose} models demo2program's "
                          f"{', '.join(likelihood.ENVIRONMENTS)} generator only, and these are {env} specs")
     if ids is not None:
         unknown = sorted(set(ids) - set(program_ids))

@@ -152,6 +152,10 @@ class Profile:
     # looser block bounds hold programs the first satisfiable step of the shape cannot write, such as
     # a loop after a longer prefix. 0: not asked.
     widest_candidates: int = 0
+    # The weight of the generator's log-likelihood against the prior's log-probability in `--choose
+    # posterior` and `bayes` (plans_py.synth.choice): 1 is Bayes' rule; below 1 tempers the likelihood,
+    # whose -k log q grows with the k seen demos while the prior's errors do not shrink.
+    likelihood_weight: float = 1.0
     # Sketches tried, in their order, only after every step of `ladders` is unsat (or timed out) on a
     # filter step: plans-py's nested ladder. They come last in `ladder(env)`; candidates are collected
     # within the part (`part(env, step)`) of the first satisfiable step, never across the two.
