@@ -6,8 +6,9 @@
 SPECS holds ground-truth specs of DATASET's SPLIT (`plans infer DATASET --oracle --split val --k 10
 --out SPECS`); the validation split is the default, so that a setting is not chosen on the test split.
 Each program is solved once, with the Z3 backend, the plans-py profile and filter none, and the
-candidates the search hands to `choose` (plans_py.synth.search) are kept. Every SETTING, `MODE` or
-`MODE@WEIGHT` (WEIGHT: the profile's `likelihood_weight`, 1 if not given), then chooses among the same
+candidates the search hands to `choose` (plans_py.synth.search) are kept. Every SETTING, `MODE`,
+`MODE@WEIGHT` (WEIGHT: the profile's `likelihood_weight`, 1 if not given) or, for bayes,
+`bayes[@WEIGHT]:METRIC+...` (the profile's `bayes_metrics`, default all three), then chooses among the same
 candidates with plans_py.synth.choice.choose, the function `plans solve --choose MODE` calls. With
 oracle specs and filter none nothing is dropped and the enumeration does not depend on the mode, so each
 column is what a full `plans solve` with that setting would write, at the cost of one solve. The chosen
@@ -43,15 +44,28 @@ PROFILE = "plans-py"
 _STATE: dict = {}
 
 
-def parse_settings(text: str) -> list[tuple[str, float]]:
-    """"prior;posterior@0.5" -> [("prior", 1.0), ("posterior", 0.5)], the modes checked."""
+Setting = tuple[str, float, tuple[str, ...]]  # mode, likelihood weight, bayes metrics
+
+
+def parse_settings(text: str) -> list[Setting]:
+    """"prior;posterior@0.5;bayes@0.7:execution+program" -> the (mode, weight, metrics), checked."""
     settings = []
     for item in filter(None, (part.strip() for part in text.split(";"))):
-        mode, _, weight = item.partition("@")
+        head, _, metrics = item.partition(":")
+        mode, _, weight = head.partition("@")
         if mode not in choice.CHOICES or mode == "first":
             raise SystemExit(f"--settings: unknown mode {mode!r}; expected one of {', '.join(choice.CHOICES[1:])}")
-        settings.append((mode, float(weight) if weight else 1.0))
+        chosen = tuple(metrics.split("+")) if metrics else choice.METRICS
+        if set(chosen) - set(choice.METRICS):
+            raise SystemExit(f"--settings {item}: metrics are some of {'+'.join(choice.METRICS)}")
+        settings.append((mode, float(weight) if weight else 1.0, chosen))
     return settings
+
+
+def _name(setting: Setting) -> str:
+    mode, weight, metrics = setting
+    return (mode + (f"@{weight:g}" if weight != 1.0 else "")
+            + (f":{'+'.join(metrics)}" if mode == "bayes" and metrics != choice.METRICS else ""))
 
 
 def _init(dataset: Path, specs: Path, prior: Path, timeout_s: float) -> None:
@@ -122,7 +136,7 @@ REAL_OUTCOMES = likelihood.outcomes
 REAL_CHECK = choice.check_forms
 
 
-def _judge(program_id: str, settings: list[tuple[str, float]]) -> list[tuple[bool, bool, bool]]:
+def _judge(program_id: str, settings: list[Setting]) -> list[tuple[bool, bool, bool]]:
     """Solve one program once, then (execution, program, sequence) of each setting's choice."""
     dataset: Dataset = _STATE["dataset"]
     _STATE["captured"] = []
@@ -133,8 +147,8 @@ def _judge(program_id: str, settings: list[tuple[str, float]]) -> list[tuple[boo
     prior = _memoised()
     record = dataset.record(program_id)
     out = []
-    for mode, weight in settings:
-        chosen = _REAL_CHOOSE(programs, demos, dataset.vocab, mode, prior, dropped, weight).program
+    for mode, weight, metrics in settings:
+        chosen = _REAL_CHOOSE(programs, demos, dataset.vocab, mode, prior, dropped, weight, metrics).program
         solution = Solution(program_id, "solved", to_string(chosen), 0.0, 0.0, {}, None, 0)
         result = evaluate_solution(solution, record, dataset.vocab, SemanticOptions(enabled=False))
         out.append((result.execution, result.program, result.sequence))
@@ -170,10 +184,10 @@ def main() -> None:
     print(f"{len(ids)} programs of the {args.split} split, oracle specs, filter none, z3, one enumeration.\n")
     print("| setting | execution | program | sequence | programs judged differently from the first setting |")
     print("|---|---|---|---|---|")
-    for s, (mode, weight) in enumerate(settings):
+    for s, setting in enumerate(settings):
         column = [row[s] for row in judged]
         differ = sum(row[s] != row[0] for row in judged)
-        print(f"| {mode}" + (f"@{weight:g}" if weight != 1.0 else "") + " | "
+        print(f"| {_name(setting)} | "
               + " | ".join(f"{100 * sum(c[m] for c in column) / len(ids):.2f}" for m in range(3))
               + f" | {differ} |")
 

@@ -13,9 +13,11 @@ program of warm-up each, outside the measurement):
   candidates in one query with a (limit N) field (docs/synthesizer.md, "Backends"), and the ladder
   steps that plans_py.synth.prune rules out skipped;
 * `z3`: the in-process backend;
-* `rosette-unpruned`, `z3-unpruned`: the same, asking every ladder step (`SearchConfig.prune` off).
+* `rosette-unpruned`, `z3-unpruned`: the same, asking every ladder step (`SearchConfig.prune` off);
+* with `--worker-rev REV`, `rosette@REV`: `rosette` with the worker.rkt of git revision REV (read with
+  `git show`, run from a temporary directory): the worker as it was, beside the worker as it is.
 
-By default the last four run (--setups picks others).
+By default the four setups after `rosette-before` run (--setups picks others; --worker-rev adds its own).
 
 Per setup: mean and max over programs of the longest solver call, mean total solver seconds per
 program, wall seconds, statuses; then how many programs each pair of Rosette setups answers with
@@ -29,6 +31,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -87,6 +90,29 @@ def rosette_with(tactic: str) -> RosetteBackend:
             os.environ[TACTIC_VARIABLE] = saved
 
 
+def worker_at(rev: str) -> Path:
+    """worker.rkt as it was at git revision `rev`, written to a fresh temporary directory."""
+    repo = Path(__file__).resolve().parent.parent
+    text = subprocess.run(["git", "show", f"{rev}:src/plans_py/rosette/worker.rkt"], cwd=repo, check=True,
+                          capture_output=True, text=True).stdout
+    path = Path(tempfile.mkdtemp()) / "worker.rkt"
+    path.write_text(text)
+    return path
+
+
+def rosette_at(rev: str) -> RosetteBackend:
+    """`rosette`, with the worker of revision `rev`."""
+    saved = os.environ.get(TACTIC_VARIABLE)
+    os.environ[TACTIC_VARIABLE] = "preprocess"
+    try:
+        return RosetteBackend(script=worker_at(rev))
+    finally:
+        if saved is None:
+            del os.environ[TACTIC_VARIABLE]
+        else:
+            os.environ[TACTIC_VARIABLE] = saved
+
+
 # name -> (the backend, whether the search skips the steps plans_py.synth.prune rules out)
 SETUPS = {
     "rosette-before": (lambda: AskAgain(rosette_with("default")), False),
@@ -109,7 +135,11 @@ def main() -> None:
     parser.add_argument("--filter", default="none")
     parser.add_argument("--timeout", type=float, default=30.0)
     parser.add_argument("--setups", default=DEFAULT_SETUPS, help=f"comma-separated, of {', '.join(SETUPS)}")
+    parser.add_argument("--worker-rev", help="also run `rosette` with the worker.rkt of this git revision, first")
     args = parser.parse_args()
+    if args.worker_rev:
+        SETUPS[f"rosette@{args.worker_rev}"] = (lambda: rosette_at(args.worker_rev), True)
+        args.setups = f"rosette@{args.worker_rev},{args.setups}"
     if args.specs is None:
         args.specs = Path(tempfile.mkdtemp()) / "oracle.h5"
         oracle_specs(args.dataset, args.specs)
@@ -139,7 +169,8 @@ def main() -> None:
     print(f"{len(program_specs)} programs of {args.specs}, profile {args.profile}, choose {args.choose}, "
           f"filter {args.filter}")
     print("\n".join(timing_table(results, walls)))
-    for before, after in (("rosette-before", "rosette"), ("rosette-unpruned", "rosette"), ("z3-unpruned", "z3")):
+    for before, after in (("rosette-before", "rosette"), ("rosette-unpruned", "rosette"), ("z3-unpruned", "z3"),
+                          (f"rosette@{args.worker_rev}", "rosette")):
         if before in walls and after in walls:
             print(f"{before} / {after} wall time: {walls[before] / walls[after]:.2f}x")
 

@@ -64,6 +64,16 @@
   (assert (&& (<= lo h) (<= h hi)))
   h)
 
+;; The interpreter asks the same small terms over and over, for every position of every
+;; demonstration: (= hole k) for a concrete k, a perception hole on a perception row, a loop condition
+;; on a row. Rosette would hand back the term it already has for each, but only after the work of
+;; building and simplifying it again, which was a large share of a query's time; this cache, emptied
+;; at every query, answers from a hash table instead. The first request still builds the term, in the
+;; same order as without the cache, so the formula, and z3's answers, are exactly those without it.
+(define term-cache (make-hash))
+(define (cached key build) (hash-ref! term-cache key build))
+(define (is h k) (cached (list '= h k) (lambda () (= h k))))
+
 (define (make-block min-len max-len num-actions)
   (block-hole (int-hole min-len max-len)
               (for/list ([j max-len]) (int-hole 0 (- num-actions 1)))))
@@ -137,14 +147,18 @@
   (for ([v (in-range (+ n 1))])
     (define r (vector-ref reach v))
     (let loop ([j 0] [m #t])
-      (join! out (+ v j) (&& r (= len j) m))
+      (join! out (+ v j) (&& r (is len j) m))
       (when (and (< j N) (< (+ v j) n))
-        (loop (+ j 1) (&& m (= (vector-ref holes j) (vector-ref acts (+ v j))))))))
+        (loop (+ j 1) (&& m (is (vector-ref holes j) (vector-ref acts (+ v j))))))))
   out)
 
 ;; The value of a perception hole on one concrete perception vector.
 (define (holds p row)
-  (apply || (for/list ([b row] [k (in-naturals)] #:when b) (= p k))))
+  (cached (list 'holds p row) (lambda () (apply || (for/list ([b row] [k (in-naturals)] #:when b) (is p k))))))
+
+;; A while condition on one perception row: the percept, or its negation where neg holds.
+(define (loop-cond p neg row)
+  (cached (list 'cond p neg row) (lambda () (let ([x (holds p row)]) (|| (&& neg (! x)) (&& (! neg) x))))))
 
 (define (step-if h reach acts rows n)
   (define p (if-hole-percept h))
@@ -167,15 +181,15 @@
   (define len (block-hole-len body))
   (define holes (list->vector (block-hole-acts body)))
   (define B (vector-length holes))
-  (define conds (for/vector ([row rows]) (let ([x (holds p row)]) (|| (&& neg (! x)) (&& (! neg) x)))))
+  (define conds (for/vector ([row rows]) (loop-cond p neg row)))
   (define out (empty-reach n))
   (define (iterate! visit v next)
     ;; from visit[v] with the condition true, a body of j actions matching at v reaches v + j
     (define go (&& (vector-ref visit v) (vector-ref conds v)))
     (let loop ([j 0] [m #t])
-      (when (>= j 1) (join! next (+ v j) (&& go (= len j) m)))
+      (when (>= j 1) (join! next (+ v j) (&& go (is len j) m)))
       (when (and (< j B) (< (+ v j) n))
-        (loop (+ j 1) (&& m (= (vector-ref holes j) (vector-ref acts (+ v j))))))))
+        (loop (+ j 1) (&& m (is (vector-ref holes j) (vector-ref acts (+ v j))))))))
   (cond
     [(eq? bound 'real)
      (define visit (vector-copy reach))
@@ -216,7 +230,7 @@
 (define (step-seq-while h reach acts rows n)
   (define p (seq-while-hole-percept h))
   (define neg (seq-while-hole-neg h))
-  (define conds (for/vector ([row rows]) (let ([x (holds p row)]) (|| (&& neg (! x)) (&& (! neg) x)))))
+  (define conds (for/vector ([row rows]) (loop-cond p neg row)))
   (define visit (vector-copy reach))
   (define out (empty-reach n))
   (for ([v (in-range (+ n 1))])
@@ -337,6 +351,7 @@
 ;; (with a limit above 1) further fillings, each excluded from the next check by a blocking clause on
 ;; its effective holes, until the limit or an (unsat).
 (define (answer-each q emit)
+  (hash-clear! term-cache)
   (clear-vc!)
   (clear-terms!)
   (define num-actions (field q 'actions))

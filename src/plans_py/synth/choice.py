@@ -54,6 +54,7 @@ CHOICES = ("first", "prior", "vote", "posterior", "bayes")
 NEEDS_PRIOR = frozenset({"prior", "vote", "posterior", "bayes"})  # the choices that score with a program prior
 WITH_NEIGHBOURS = frozenset({"vote", "posterior", "bayes"})  # the choices that add loop neighbours and count votes
 NEEDS_LIKELIHOOD = frozenset({"posterior", "bayes"})  # the choices that model the generator (Karel only)
+METRICS = ("execution", "program", "sequence")  # the accuracies whose expected sum `bayes` can maximise
 NEGLIGIBLE_MASS = 1e-9  # `bayes`: relative to the best form's, below which a form's canonical class is not looked up
 
 
@@ -67,10 +68,12 @@ class Choice:
 
 
 def choose(programs: Sequence[Program], demos: Sequence[Demo], vocab: Vocabulary, mode: str,
-           prior: ProgramPrior | None, dropped: Sequence[Demo] = (), likelihood_weight: float = 1.0) -> Choice:
+           prior: ProgramPrior | None, dropped: Sequence[Demo] = (), likelihood_weight: float = 1.0,
+           metrics: Sequence[str] = METRICS) -> Choice:
     """Pick one of `programs` (non-empty, in the order found), each consistent with `demos`; `dropped`
     are the seen demonstrations the filter did not keep (used by the choices WITH_NEIGHBOURS);
-    `likelihood_weight` multiplies the generator's log-likelihood (NEEDS_LIKELIHOOD)."""
+    `likelihood_weight` multiplies the generator's log-likelihood (NEEDS_LIKELIHOOD); `bayes` maximises
+    the sum of the expected `metrics` (some of METRICS)."""
     if mode not in CHOICES:
         raise ValueError(f"unknown choice {mode!r}; expected one of: {', '.join(CHOICES)}")
     if not programs:
@@ -106,7 +109,7 @@ def choose(programs: Sequence[Program], demos: Sequence[Demo], vocab: Vocabulary
     # A stable sort on the score alone keeps the found order among equal scores.
     ranked = sorted(scored.values(), key=lambda item: (-item[0], -item[1]))
     if mode == "bayes":
-        ranked = _by_expected_accuracy(ranked, runs, vocab)
+        ranked = _by_expected_accuracy(ranked, runs, vocab, metrics)
     passing: list[tuple[int, float, Program, int]] = []
     for item in ranked:
         if check_forms((item[2],), vocab, pairs):
@@ -121,9 +124,13 @@ def choose(programs: Sequence[Program], demos: Sequence[Demo], vocab: Vocabulary
 
 
 def _by_expected_accuracy(ranked: list[tuple[int, float, Program, int]], runs: list[likelihood.Outcomes],
-                          vocab: Vocabulary) -> list[tuple[int, float, Program, int]]:
-    """The most voted forms by expected execution + program + sequence accuracy, best first (ties in
-    `ranked` order), then the rest of `ranked`. A form's mass is exp(score), relative to the best."""
+                          vocab: Vocabulary, metrics: Sequence[str]) -> list[tuple[int, float, Program, int]]:
+    """The most voted forms by the sum of their expected `metrics` (execution, program, sequence
+    accuracy), best first (ties in `ranked` order), then the rest of `ranked`. A form's mass is
+    exp(score), relative to the best."""
+    unknown = set(metrics) - set(METRICS)
+    if unknown or not metrics:
+        raise ValueError(f"bayes metrics {list(metrics)}: expected some of {', '.join(METRICS)}")
     top_votes = ranked[0][0]
     tier = [item for item in ranked if item[0] == top_votes]
     mass = [math.exp(item[1] - tier[0][1]) for item in tier]
@@ -139,7 +146,8 @@ def _by_expected_accuracy(ranked: list[tuple[int, float, Program, int]], runs: l
     for members in canonical_classes([tier[i][2] for i in weighty], vocab):
         for i in members:
             program[weighty[i]] = sum(mass[weighty[j]] for j in members)
-    expected = [execution[item[3]] + program[i] + mass[i] for i, item in enumerate(tier)]
+    expected = [("execution" in metrics) * execution[item[3]] + ("program" in metrics) * program[i]
+                + ("sequence" in metrics) * mass[i] for i, item in enumerate(tier)]
     order = sorted(range(len(tier)), key=lambda i: -expected[i])  # stable: ties keep the ranked order
     return [tier[i] for i in order] + ranked[len(tier):]
 

@@ -199,7 +199,7 @@ def _choose(ladder: tuple[Sketch, ...], first_step: int, first: FilledSketch, de
     if not programs:
         return rejected[0] if rejected else {"status": "error", "message": "no candidate survived the checks"}
     choice = choose(list(programs.values()), demos, config.vocab, config.choose, config.prior, dropped,
-                    profile.likelihood_weight)
+                    profile.likelihood_weight, profile.bayes_metrics)
     message = f"timed out before success: {', '.join(timeouts)}" if timeouts else None
     return {"status": "solved", "program": to_string(choice.program), "message": message,
             "choose": config.choose, "candidates": len(programs), "surface_forms": choice.forms,

@@ -156,6 +156,8 @@ class Profile:
     # posterior` and `bayes` (plans_py.synth.choice): 1 is Bayes' rule; below 1 tempers the likelihood,
     # whose -k log q grows with the k seen demos while the prior's errors do not shrink.
     likelihood_weight: float = 1.0
+    # The accuracies whose expected sum `--choose bayes` maximises (plans_py.synth.choice.METRICS).
+    bayes_metrics: tuple[str, ...] = ("execution", "program", "sequence")
     # Sketches tried, in their order, only after every step of `ladders` is unsat (or timed out) on a
     # filter step: plans-py's nested ladder. They come last in `ladder(env)`; candidates are collected
     # within the part (`part(env, step)`) of the first satisfiable step, never across the two.
