@@ -7,8 +7,10 @@ SPECS holds ground-truth specs of DATASET's SPLIT (`plans infer DATASET --oracle
 --out SPECS`); the validation split is the default, so that a setting is not chosen on the test split.
 Each program is solved once, with the Z3 backend, the plans-py profile and filter none, and the
 candidates the search hands to `choose` (plans_py.synth.search) are kept. Every SETTING, `MODE`,
-`MODE@WEIGHT` (WEIGHT: the profile's `likelihood_weight`, 1 if not given) or, for bayes,
-`bayes[@WEIGHT]:METRIC+...` (the profile's `bayes_metrics`, default all three), then chooses among the same
+`MODE@WEIGHT` (WEIGHT: the likelihood weight, the profile's `likelihood_weight` or
+`bayes_likelihood_weight`) or, for bayes, `bayes[@WEIGHT]:METRIC+...` (the profile's `bayes_metrics`),
+with weight 1 and all three metrics where not given (not the plans-py profile's own bayes settings),
+then chooses among the same
 candidates with plans_py.synth.choice.choose, the function `plans solve --choose MODE` calls. With
 oracle specs and filter none nothing is dropped and the enumeration does not depend on the mode, so each
 column is what a full `plans solve` with that setting would write, at the cost of one solve. The chosen
@@ -74,7 +76,7 @@ def _init(dataset: Path, specs: Path, prior: Path, timeout_s: float) -> None:
                   config=search.SearchConfig("karel", opened.vocab, PROFILES[PROFILE], FilterConfig("none"),
                                              timeout_s, "prior", loaded))
 
-    def capture(programs, demos, vocab, mode, prior, dropped=(), likelihood_weight=1.0):
+    def capture(programs, demos, vocab, mode, prior, dropped=(), *settings):
         """Keep what the search would choose from; the choosing is done later, once per setting."""
         _STATE["captured"].append((list(programs), demos, tuple(dropped)))
         return choice.Choice(programs[0], 1, None, None)

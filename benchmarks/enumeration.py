@@ -7,11 +7,12 @@
 On the first N programs of DATASET's SPLIT (the validation split by default, so that settings are not
 chosen on the test split), with ground-truth specs (`plans infer --oracle`, k = 10), every variant
 NAME=FIELD=VALUE,... replaces those fields of the `plans-py` profile (plans_py.synth.sketches.Profile:
-candidates, extra_cost, extra_candidates, widest_candidates, likelihood_weight), solves with the Z3 backend for every
---choose, and is evaluated (`plans evaluate`, canonical program accuracy, no semantic check). Prints one
-markdown table: execution, program and sequence accuracy, mean candidates, mean solver seconds per
-program and the solve wall time, all measured in this one run. Everything lands in OUT and a finished
-(variant, choice) is read back rather than solved again (its wall time is then "-").
+candidates, extra_cost, extra_candidates, widest_candidates, likelihood_weight,
+bayes_likelihood_weight), solves with the Z3 backend for every --choose, and is evaluated
+(`plans evaluate`, canonical program accuracy, no semantic check). Prints one markdown table:
+execution, program and sequence accuracy, mean candidates, mean solver seconds per program and the
+solve wall time, all measured in this one run. Everything lands in OUT and a finished (variant,
+choice) is read back rather than solved again (its wall time is then "-").
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from plans_py.synth.runner import run_solve
 
 PROFILE = "plans-py"
 INT_FIELDS = ("candidates", "extra_cost", "extra_candidates", "widest_candidates")
-FLOAT_FIELDS = ("likelihood_weight",)
+FLOAT_FIELDS = ("likelihood_weight", "bayes_likelihood_weight")
 
 
 def parse_variants(text: str) -> list[tuple[str, dict[str, int | float]]]:

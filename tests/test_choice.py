@@ -231,3 +231,28 @@ def test_choose_vote_end_to_end_fits_the_kept_demos(oracle):
             for index in record["kept_demos"]:
                 demo = by_index[index]
                 assert consistent(program, KAREL, demo.actions, demo.perception_lists())
+
+
+def test_the_search_gives_each_choice_its_own_likelihood_weight(oracle, first_programs, monkeypatch):
+    """`posterior` keeps Bayes' rule (weight 1); `bayes` gets the profile's tempered weight and metrics."""
+    import plans_py.synth.search as search
+    from plans_py.formats.specs import Specs
+    from plans_py.synth.sketches import PLANS_PY_BAYES_LIKELIHOOD_WEIGHT, PLANS_PY_BAYES_METRICS
+
+    seen = []
+
+    def spy(programs, demos, vocab, mode, prior, dropped, weight, metrics):
+        seen.append((mode, weight, metrics))
+        return search.choose.__wrapped__(programs, demos, vocab, "prior", prior)
+
+    spy.__wrapped__ = search.choose
+    monkeypatch.setattr(search, "choose", spy)
+    prior = _prior_of([p.code for p in first_programs[:200]])
+    with Specs(oracle) as specs:
+        spec = next(specs[i] for i in specs.ids)
+    for mode in ("posterior", "bayes"):
+        config = SearchConfig("karel", KAREL, PROFILES["plans-py"], FilterConfig("none"), 30.0, mode, prior)
+        assert solve_program(spec, Z3Backend(), config)["status"] == "solved"
+    assert seen == [("posterior", 1.0, PROFILES["plans-py"].bayes_metrics),
+                    ("bayes", PLANS_PY_BAYES_LIKELIHOOD_WEIGHT, PLANS_PY_BAYES_METRICS)]
+    assert PLANS_PY_BAYES_LIKELIHOOD_WEIGHT != 1.0

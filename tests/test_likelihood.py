@@ -131,6 +131,10 @@ def test_bayes_bets_on_the_behaviour_most_likely_programs_share(monkeypatch, dif
     assert choose(candidates, demos, KAREL, "posterior", prior).program == candidates[0]
     picked = choose(candidates, demos, KAREL, "bayes", prior).program
     assert picked == candidates[names.index(expected)]
+    # Program accuracy alone is the posterior's bet; an unknown metric is refused.
+    assert choose(candidates, demos, KAREL, "bayes", prior, metrics=("program",)).program == candidates[0]
+    with pytest.raises(ValueError, match="bayes metrics.*expected some of execution, program, sequence"):
+        choose(candidates, demos, KAREL, "bayes", prior, metrics=("speed",))
 
 
 def test_agreement_is_the_smoothed_share_of_the_truths_kept_worlds_reproduced():

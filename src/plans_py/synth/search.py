@@ -198,8 +198,9 @@ def _choose(ladder: tuple[Sketch, ...], first_step: int, first: FilledSketch, de
                 ask(widest, profile.widest_candidates)
     if not programs:
         return rejected[0] if rejected else {"status": "error", "message": "no candidate survived the checks"}
-    choice = choose(list(programs.values()), demos, config.vocab, config.choose, config.prior, dropped,
-                    profile.likelihood_weight, profile.bayes_metrics)
+    weight = profile.bayes_likelihood_weight if config.choose == "bayes" else profile.likelihood_weight
+    choice = choose(list(programs.values()), demos, config.vocab, config.choose, config.prior, dropped, weight,
+                    profile.bayes_metrics)
     message = f"timed out before success: {', '.join(timeouts)}" if timeouts else None
     return {"status": "solved", "program": to_string(choice.program), "message": message,
             "choose": config.choose, "candidates": len(programs), "surface_forms": choice.forms,

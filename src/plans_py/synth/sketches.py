@@ -156,7 +156,9 @@ class Profile:
     # posterior` and `bayes` (plans_py.synth.choice): 1 is Bayes' rule; below 1 tempers the likelihood,
     # whose -k log q grows with the k seen demos while the prior's errors do not shrink.
     likelihood_weight: float = 1.0
-    # The accuracies whose expected sum `--choose bayes` maximises (plans_py.synth.choice.METRICS).
+    # `--choose bayes`: its own likelihood weight, and the accuracies whose expected sum it maximises
+    # (plans_py.synth.choice.METRICS).
+    bayes_likelihood_weight: float = 1.0
     bayes_metrics: tuple[str, ...] = ("execution", "program", "sequence")
     # Sketches tried, in their order, only after every step of `ladders` is unsat (or timed out) on a
     # filter step: plans-py's nested ladder. They come last in `ladder(env)`; candidates are collected
@@ -310,6 +312,10 @@ PLANS_PY_EXTRA_CANDIDATES = 2  # per later step: a taste of each other shape, no
 # From the widest sketch of each shape found: a loop after a longer prefix than the first satisfiable
 # step's. Chosen on the Karel validation split (benchmarks/enumeration.py; docs/synthesizer.md)
 PLANS_PY_WIDEST_CANDIDATES = 8
+# `--choose bayes`: the likelihood tempered to 0.7 and the expected execution + program accuracy
+# maximised, chosen on the Karel validation split (benchmarks/choice_sweep.py; docs/synthesizer.md).
+PLANS_PY_BAYES_LIKELIHOOD_WEIGHT = 0.7
+PLANS_PY_BAYES_METRICS = ("execution", "program")
 
 PROFILES: dict[str, Profile] = {
     "paper": Profile(
@@ -325,6 +331,7 @@ PROFILES: dict[str, Profile] = {
         "plans-py", {"karel": karel_ladder(PAPER_KAREL_BODY_MAX), "vizdoom": vizdoom_ladder(3)},
         max_iterations=None, verify_with_dsl=True, candidates=PLANS_PY_CANDIDATES, extra_cost=PLANS_PY_EXTRA_COST,
         extra_candidates=PLANS_PY_EXTRA_CANDIDATES, widest_candidates=PLANS_PY_WIDEST_CANDIDATES,
+        bayes_likelihood_weight=PLANS_PY_BAYES_LIKELIHOOD_WEIGHT, bayes_metrics=PLANS_PY_BAYES_METRICS,
         fallback={env: nested_ladder(env) for env in NESTED_BOUNDS},
     ),
 }
