@@ -30,7 +30,7 @@ from __future__ import annotations
 import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from functools import cache
+from functools import cache, lru_cache
 
 from plans_py.dsl.ast import Action, Block, Cond, If, IfElse, Not, Percept, Program, Repeat, While
 from plans_py.dsl.vocab import Vocabulary
@@ -119,7 +119,8 @@ class Form:
                     yield from item.form.chunks()
 
 
-EMPTY = Form((), 0, tuple(0 for _ in _BASES))
+EMPTY_HASHES = tuple(0 for _ in _BASES)
+EMPTY = Form((), 0, EMPTY_HASHES)
 
 
 def _item_length_hashes(item: str | _Rep) -> tuple[int, tuple[int, ...]]:
@@ -135,24 +136,36 @@ def _item_length_hashes(item: str | _Rep) -> tuple[int, tuple[int, ...]]:
     return length, hashes
 
 
+def _append(length: int, hashes: tuple[int, ...], part_length: int, part_hashes: tuple[int, ...]
+            ) -> tuple[int, tuple[int, ...]]:
+    """The length and hashes of a list followed by another: H(ab) = H(a) * base**len(b) + H(b)."""
+    pairs = zip(hashes, part_hashes, _BASES, strict=True)
+    if part_length == 1:  # a single token, the common case: no pow needed
+        return length + 1, tuple((h * base + ph) % _PRIME for h, ph, base in pairs)
+    return length + part_length, tuple((h * pow(base, part_length, _PRIME) + ph) % _PRIME for h, ph, base in pairs)
+
+
 def _make(items: list[str | _Rep]) -> Form:
-    length, hashes = 0, [0 for _ in _BASES]
+    length, hashes = 0, EMPTY_HASHES
     for item in items:
-        item_length, item_hashes = _item_length_hashes(item)
-        hashes = [
-            (h * pow(base, item_length, _PRIME) + ih) % _PRIME
-            for h, ih, base in zip(hashes, item_hashes, _BASES, strict=True)
-        ]
-        length += item_length
-    return Form(tuple(items), length, tuple(hashes))
+        length, hashes = _append(length, hashes, *_item_length_hashes(item))
+    return Form(tuple(items), length, hashes)
 
 
 def concat(*parts: Form | tuple[str, ...]) -> Form:
-    """The concatenation of forms and plain token tuples."""
+    """The concatenation of forms and plain token tuples. A form's hashes are reused, not recomputed
+    from its items: the hash of a concatenation follows from its parts' (_append)."""
     items: list[str | _Rep] = []
+    length, hashes = 0, EMPTY_HASHES
     for part in parts:
-        items.extend(part.items if isinstance(part, Form) else part)
-    return _make(items)
+        if isinstance(part, Form):
+            items.extend(part.items)
+            length, hashes = _append(length, hashes, part.length, part.hashes)
+        else:
+            items.extend(part)
+            for token in part:
+                length, hashes = _append(length, hashes, *_item_length_hashes(token))
+    return Form(tuple(items), length, hashes)
 
 
 def repeat(form: Form, count: int) -> Form:
@@ -238,6 +251,10 @@ def _block(block: Block, vocab: Vocabulary) -> Form:
     return concat(*(_stmt(stmt, vocab) for stmt in block))
 
 
+# Surface forms of one program share most of their statements (a rewrite changes one place), and
+# forms are immutable: a statement's form is computed once and shared. Equal statements (frozen
+# dataclasses compared by value) have equal forms, so the cache cannot change an answer.
+@lru_cache(maxsize=1 << 15)
 def _stmt(stmt, vocab: Vocabulary) -> Form:
     if isinstance(stmt, Action):
         return concat((stmt.name,))

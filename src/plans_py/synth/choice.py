@@ -137,7 +137,8 @@ def _by_expected_accuracy(ranked: list[tuple[int, float, Program, int]], runs: l
     group_mass: dict[int, float] = {}
     for item, m in zip(tier, mass, strict=True):
         group_mass[item[3]] = group_mass.get(item[3], 0.0) + m
-    execution = {g: sum(m * likelihood.agreement(runs[g], runs[h]) ** likelihood.UNSEEN
+    kept = {h: likelihood.kept_worlds(runs[h]) for h in group_mass}
+    execution = {g: sum(m * likelihood.agreement(runs[g], runs[h], kept[h]) ** likelihood.UNSEEN
                         for h, m in group_mass.items()) for g in group_mass}
     # Canonical forms cost time, and a form a billion times less likely than the best adds nothing to
     # a class's mass that could change the order: those count only their own mass.

@@ -97,11 +97,16 @@ def log_likelihood(program: Program, seen: int, vocab: Vocabulary = KAREL) -> fl
     return -seen * math.log(acceptance_rate(program, vocab))
 
 
-def agreement(guess: Outcomes, truth: Outcomes) -> float:
+def agreement(guess: Outcomes, truth: Outcomes, kept: tuple[int, ...] | None = None) -> float:
     """How likely `guess` is to reproduce one unseen demo of `truth`: on the worlds `truth` gives a kept
-    demo on (the worlds its unseen demos are drawn from), the smoothed fraction where `guess` does the
-    same actions; 1 where the two do the same everywhere."""
+    demo on (the worlds its unseen demos are drawn from; `kept`, their indices, if already known), the
+    smoothed fraction where `guess` does the same actions; 1 where the two do the same everywhere."""
     if guess == truth:
         return 1.0
-    pairs = [(g, t) for g, t, keep in zip(guess, truth, accepted(truth), strict=True) if keep]
-    return (sum(g == t for g, t in pairs) + 0.5) / (len(pairs) + 1)
+    kept = kept_worlds(truth) if kept is None else kept
+    return (sum(guess[w] == truth[w] for w in kept) + 0.5) / (len(kept) + 1)
+
+
+def kept_worlds(runs: Outcomes) -> tuple[int, ...]:
+    """The indices of the worlds on which the generator keeps the run as a demo."""
+    return tuple(w for w, keep in enumerate(accepted(runs)) if keep)
