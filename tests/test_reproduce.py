@@ -233,8 +233,28 @@ def test_an_interrupted_stage_still_records_its_time(tmp_path, monkeypatch):
         raise Terminated
 
     monkeypatch.setattr(plans_py.reproduce.stages, "run_child", cut)
-    recorded: list[tuple[str, float]] = []
+    recorded: list[tuple[str, float, bool]] = []
     stage = Stage("train seed 0", tmp_path / "model", plans_py.reproduce.stages.plans_command("train"), lambda: False)
     with pytest.raises(Terminated):
-        run_stages([stage], lambda line: None, lambda name, seconds: recorded.append((name, seconds)))
-    assert [name for name, _ in recorded] == ["train seed 0"] and recorded[0][1] >= 0
+        run_stages([stage], lambda line: None, lambda name, seconds, fresh: recorded.append((name, seconds, fresh)))
+    assert [name for name, _, _ in recorded] == ["train seed 0"] and recorded[0][1] >= 0
+    assert recorded[0][2]  # nothing there to resume: a fresh start
+    (tmp_path / "model").mkdir()
+    with pytest.raises(Terminated):
+        run_stages([stage], lambda line: None, lambda name, seconds, fresh: recorded.append((name, seconds, fresh)))
+    assert not recorded[1][2]  # a partial output: resumed, its time adds up
+
+
+def test_a_stage_restarted_from_nothing_replaces_its_recorded_time(tmp_path):
+    """A stage whose output was removed starts afresh: the seconds recorded for the removed output
+    are not added to the new run's (timing.json would report both)."""
+    from plans_py.formats.run_layout import RunLayout
+    from plans_py.reproduce.timing import load_timing, record_stage
+
+    layout = RunLayout(tmp_path)
+    timing = load_timing(layout)
+    record_stage(layout, timing, "solve x", 100.0)
+    record_stage(layout, timing, "solve x", 20.0)
+    assert load_timing(layout)["stages_s"]["solve x"] == 120.0
+    record_stage(layout, timing, "solve x", 30.0, fresh=True)
+    assert load_timing(layout)["stages_s"]["solve x"] == 30.0

@@ -68,8 +68,8 @@ def reproduce(config_path: Path, run_dir: Path, dry_run: bool, stop_after: str |
         timing.setdefault("reused", {})[name] = {"from": str(other), "seconds_there": source_seconds(other, name)}
         write_json_atomic(layout.timing, timing)
 
-    def record(name: str, seconds: float) -> None:
-        record_stage(layout, timing, name, seconds)
+    def record(name: str, seconds: float, fresh: bool) -> None:
+        record_stage(layout, timing, name, seconds, fresh)
 
     if stop_after is not None:
         names = [stage.name for stage in stage_list]

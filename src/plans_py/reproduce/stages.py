@@ -331,15 +331,18 @@ def prepare_run_dir(config: ExperimentConfig, run_dir: Path, stage_list: list[St
 
 
 def run_stages(
-    stage_list: list[Stage], echo: Callable[[str], None], record: Callable[[str, float], None]
+    stage_list: list[Stage], echo: Callable[[str], None], record: Callable[[str, float, bool], None]
 ) -> None:
-    """Run every stage that is not complete yet; `record(name, seconds)` gets each run's wall time."""
+    """Run every stage that is not complete yet; `record(name, seconds, fresh)` gets each run's wall
+    time, `fresh` where the stage had no output to resume when it started (so time recorded for it
+    before went to an output that is gone: this run's time replaces it)."""
     for number, stage in enumerate(stage_list, 1):
         prefix = f"[{number}/{len(stage_list)}] {stage.name}"
         if stage.complete():
             echo(f"{prefix}: done already ({stage.output})")
             continue
         echo(f"{prefix}: {shown(stage.command)}")
+        fresh = not stage.output.exists()
         start = time.perf_counter()
         # The stage dies with this process (even on SIGKILL); interrupted or terminated, it is sent
         # SIGTERM so that it stops its own workers in order (plans_py/processes.py).
@@ -348,7 +351,7 @@ def run_stages(
         finally:
             # An interrupted stage's time counts too: the next run resumes it and adds its own, so a
             # training cut in two reports the whole time it took, not the last part only.
-            record(stage.name, time.perf_counter() - start)
+            record(stage.name, time.perf_counter() - start, fresh)
         if returncode != 0:
             raise StageFailed(f"stage '{stage.name}' failed (exit code {returncode}); fix the cause and "
                               "re-run the same command to continue from this stage")

@@ -21,9 +21,10 @@ def load_timing(layout: RunLayout) -> dict[str, Any]:
     return json.loads(layout.timing.read_text()) if layout.timing.exists() else {"stages_s": {}}
 
 
-def record_stage(layout: RunLayout, timing: dict[str, Any], name: str, seconds: float) -> None:
-    """Add one stage run's wall time to `timing` (in place) and write it, so an interrupted run keeps it."""
-    timing["stages_s"][name] = timing["stages_s"].get(name, 0.0) + seconds
+def record_stage(layout: RunLayout, timing: dict[str, Any], name: str, seconds: float, fresh: bool = False) -> None:
+    """Add one stage run's wall time to `timing` (in place) and write it, so an interrupted run keeps it;
+    `fresh` (the stage started with no output to resume) replaces what was recorded instead."""
+    timing["stages_s"][name] = seconds if fresh else timing["stages_s"].get(name, 0.0) + seconds
     write_json_atomic(layout.timing, timing)
 
 
