@@ -3,7 +3,7 @@
 The solver can find several distinct programs that fit every kept demonstration (profile `plans-py`,
 plans_py.synth.search). They all agree on the demonstrations seen, but not on unseen ones, and most
 are not written as demo2program's generator would write them (a REPEAT unrolled, a common suffix
-duplicated, a negated condition). Two ways to pick:
+duplicated, a negated condition). The ways to pick:
 
 * `first` - the first program found: the paper's rule (one model of the cheapest satisfiable sketch).
 * `prior` - every candidate and every surface form of it (plans_py.dsl.rewrites, each re-checked on
@@ -22,16 +22,17 @@ duplicated, a negated condition). Two ways to pick:
 * `posterior` - `vote`, with the prior times the likelihood of the kept demonstrations' worlds under
   demo2program's generator in place of the prior alone (plans_py.synth.likelihood): a program that
   accepts fewer random worlds explains the same demonstrations better. Karel only.
-* `bayes` - the form with the highest expected score on the three accuracies, reading the posterior's
-  scores as the probability of each listed form being the program that wrote the demonstrations (the
-  most voted forms only, normalised over them). Program and sequence accuracy ask for that program's
-  canonical form or tokens: their expectation is the mass of the form's canonical class, and the
-  form's own. Execution accuracy asks only that the unseen demonstrations be reproduced: candidates
-  that do the same on every random world of the likelihood form a group, and a form's expected
-  execution accuracy is the sum, over every group, of its mass times the chance that the form's group
-  reproduces 5 unseen demos of it (plans_py.synth.likelihood.agreement). Where the likeliest form is
-  a specific program and likely programs that disagree with it on some worlds share a more general
-  behaviour, `posterior` bets on the one, and `bayes` weighs both bets. Karel only.
+* `bayes` - the form with the highest expected accuracy, summed over the profile's `bayes_metrics`
+  (plans-py: execution and program, with the likelihood tempered to `bayes_likelihood_weight` = 0.7),
+  reading the posterior's scores as the probability of each listed form being the program that wrote
+  the demonstrations (the most voted forms only, normalised over them). Program and sequence accuracy
+  ask for that program's canonical form or tokens: their expectation is the mass of the form's
+  canonical class, and the form's own. Execution accuracy asks only that the unseen demonstrations be
+  reproduced: candidates that do the same on every random world of the likelihood form a group, and a
+  form's expected execution accuracy is the sum, over every group, of its mass times the chance that
+  the form's group reproduces 5 unseen demos of it (plans_py.synth.likelihood.agreement). Where the
+  likeliest form is a specific program and likely programs that disagree with it on some worlds share
+  a more general behaviour, `posterior` bets on the one, and `bayes` weighs both bets. Karel only.
 """
 
 from __future__ import annotations
