@@ -227,8 +227,11 @@ def test_solve_workers_die_with_plans_solve(noisy_specs, tmp_path, sig):
 
 @pytest.mark.rosette
 def test_racket_and_z3_die_with_plans_solve(noisy_specs, tmp_path):
+    # The plans-py profile asks many more queries than paper (candidates, later steps, the nested
+    # ladder), so both workers' z3 are up for seconds rather than for the last fraction of one: with
+    # paper these 40 programs are solved so fast that the poll below could miss the two z3 together.
     command = [*PLANS, "solve", str(noisy_specs), "--out", str(tmp_path / "s.jsonl"), "--backend", "rosette",
-               "--workers", "2", "--timeout", "30"]
+               "--workers", "2", "--timeout", "30", "--profile", "plans-py"]
     children, _ = start_and_kill(command, lambda found: _command_names(found).count("z3") >= 2)
     assert_all_gone(children)
 
