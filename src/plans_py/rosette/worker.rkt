@@ -138,18 +138,23 @@
   (vector-set! out v (|| (vector-ref out v) guard)))
 
 ;; Every way an action block of 0..N actions can run from a reachable v: length j, and its first j
-;; holes equal to the demo's next j actions.
-(define (step-block h reach acts n)
+;; holes equal to the demo's next j actions. A position certainly not reached (the concrete #f: after
+;; the first block, most of them) is skipped, and a block that ends the sketch (`final?`) only needs
+;; the runs that end where the demonstration ends: the terms of the others would never be asserted,
+;; but building them was a large share of a query's time.
+(define (step-block h reach acts n [final? #f])
   (define out (empty-reach n))
   (define len (block-hole-len h))
   (define holes (list->vector (block-hole-acts h)))
   (define N (vector-length holes))
   (for ([v (in-range (+ n 1))])
     (define r (vector-ref reach v))
-    (let loop ([j 0] [m #t])
-      (join! out (+ v j) (&& r (is len j) m))
-      (when (and (< j N) (< (+ v j) n))
-        (loop (+ j 1) (&& m (is (vector-ref holes j) (vector-ref acts (+ v j))))))))
+    (unless (certainly-false? r)
+      (let loop ([j 0] [m #t])
+        (when (or (not final?) (= (+ v j) n))
+          (join! out (+ v j) (&& r (is len j) m)))
+        (when (and (< j N) (< (+ v j) n))
+          (loop (+ j 1) (&& m (is (vector-ref holes j) (vector-ref acts (+ v j)))))))))
   out)
 
 ;; The value of a perception hole on one concrete perception vector.
@@ -186,10 +191,11 @@
   (define (iterate! visit v next)
     ;; from visit[v] with the condition true, a body of j actions matching at v reaches v + j
     (define go (&& (vector-ref visit v) (vector-ref conds v)))
-    (let loop ([j 0] [m #t])
-      (when (>= j 1) (join! next (+ v j) (&& go (is len j) m)))
-      (when (and (< j B) (< (+ v j) n))
-        (loop (+ j 1) (&& m (is (vector-ref holes j) (vector-ref acts (+ v j))))))))
+    (unless (certainly-false? go)
+      (let loop ([j 0] [m #t])
+        (when (>= j 1) (join! next (+ v j) (&& go (is len j) m)))
+        (when (and (< j B) (< (+ v j) n))
+          (loop (+ j 1) (&& m (is (vector-ref holes j) (vector-ref acts (+ v j)))))))))
   (cond
     [(eq? bound 'real)
      (define visit (vector-copy reach))
@@ -207,9 +213,11 @@
                (iterate! visit v next))
              (loop next (+ t 1)))))]))
 
-(define (step-seq holes reach acts rows n bound)
+;; `top?`: the sketch's own sequence, whose last slot ends the run (a nested body's does not).
+(define (step-seq holes reach acts rows n bound [top? #f])
+  (define final (and top? (pair? holes) (last holes)))
   (for/fold ([reach reach]) ([h holes])
-    (cond [(block-hole? h) (step-block h reach acts n)]
+    (cond [(block-hole? h) (step-block h reach acts n (eq? h final))]
           [(if-hole? h) (step-if h reach acts rows n)]
           [(while-hole? h) (step-while h reach acts rows n bound)]
           [(seq-if-hole? h) (step-seq-if h reach acts rows n)]
@@ -282,7 +290,7 @@
                  (for/list ([k num-percepts]) (vector-ref flat (+ (* v num-percepts) k)))))
   (define start (empty-reach n))
   (vector-set! start 0 #t)
-  (define end (step-seq holes start acts rows n loop-bound))
+  (define end (step-seq holes start acts rows n loop-bound #t))
   ;; the run must end exactly where the demonstration ends
   (assert (vector-ref end n)))
 
