@@ -37,7 +37,7 @@ from plans_py.dsl.semantics import consistent
 from plans_py.dsl.syntax import parse
 from plans_py.dsl.vocab import vocabulary
 from plans_py.formats.specs import Specs
-from plans_py.synth.backend import Candidates, Outcome, Query
+from plans_py.synth.backend import Candidates, Opening, Outcome, Query
 from plans_py.synth.filtering import FilterConfig
 from plans_py.synth.oracle import oracle_specs
 from plans_py.synth.runner import make_backend
@@ -94,6 +94,13 @@ class TimedBackend:
         answer = self.backend.candidates(query, limit, timeout_s)
         self.calls.append((query.sketch.name, f"candidates {answer.status}", sum(answer.calls)))
         return answer
+
+    def opening(self, query: Query, limit: int, timeout_s: float) -> Opening:
+        opening = self.backend.opening(query, limit, timeout_s)
+        self.calls.append((query.sketch.name, opening.first.status, opening.first.seconds))
+        if opening.more is not None:
+            self.calls.append((query.sketch.name, f"candidates {opening.more.status}", sum(opening.more.calls)))
+        return opening
 
     def close(self) -> None:
         self.backend.close()

@@ -43,7 +43,7 @@ from plans_py.dsl.canonical import program_equal
 from plans_py.dsl.syntax import parse
 from plans_py.dsl.vocab import vocabulary
 from plans_py.formats.specs import Specs
-from plans_py.synth.backend import Backend, Candidates, Outcome, Query, enumerate_candidates
+from plans_py.synth.backend import Backend, Candidates, Opening, Outcome, Query, enumerate_candidates, open_with_solve
 from plans_py.synth.filtering import FilterConfig
 from plans_py.synth.oracle import oracle_specs
 from plans_py.synth.prior import ProgramPrior
@@ -69,6 +69,9 @@ class AskAgain:
 
     def candidates(self, query: Query, limit: int, timeout_s: float) -> Candidates:
         return enumerate_candidates(self.inner, query, limit, timeout_s)
+
+    def opening(self, query: Query, limit: int, timeout_s: float) -> Opening:
+        return open_with_solve(self, query, limit, timeout_s)
 
     def describe(self) -> dict:
         return self.inner.describe()

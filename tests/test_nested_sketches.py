@@ -18,7 +18,7 @@ from plans_py.dsl import KAREL, VIZDOOM, parse, to_string
 from plans_py.dsl.semantics import consistent
 from plans_py.envs import karel
 from plans_py.formats.specs import DemoSpec, ProgramSpec
-from plans_py.synth.backend import Query, enumerate_candidates, make_demos
+from plans_py.synth.backend import Query, enumerate_candidates, make_demos, open_with_solve
 from plans_py.synth.filtering import FilterConfig
 from plans_py.synth.prune import may_fit
 from plans_py.synth.rosette_backend import RosetteBackend, decode_answer, encode_fill, encode_query, rosette_available
@@ -359,6 +359,9 @@ class Recording:
         answer = self.backend.candidates(query, limit, timeout_s)
         self.seconds += answer.calls
         return answer
+
+    def opening(self, query, limit, timeout_s):
+        return open_with_solve(self, query, limit, timeout_s)
 
 
 def karel_spec(code: str, count: int, seed: int) -> ProgramSpec:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
@@ -9,7 +11,7 @@ from hypothesis import strategies as st
 
 from plans_py.dsl import KAREL, parse
 from plans_py.dsl.semantics import consistent
-from plans_py.synth.backend import Query, make_demos
+from plans_py.synth.backend import Query, make_demos, open_with_solve
 from plans_py.synth.rosette_backend import RosetteBackend, decode_answer, encode_query, rosette_available
 from plans_py.synth.sketches import PROFILES, Actions, Sketch, WhileSlot, run_filled
 from plans_py.synth.z3_backend import Z3Backend
@@ -144,6 +146,27 @@ def test_candidates_are_one_query_answered_line_by_line(rosette, monkeypatch):
     assert cut.fills == answer.fills[:1] and not cut.complete and cut.message is None
     # the worker is still in step: the next query gets its own answer
     assert rosette.solve(query, 30).status == "sat"
+
+
+def test_an_opening_is_one_query_with_the_first_answer_of_solve(rosette, monkeypatch):
+    clear, blocked = [True, False, False, False, False], [False] * 5
+    demos = make_demos([((0, 0, 1), [clear, clear, blocked, blocked]), ((0, 1), [clear, blocked, blocked])])
+    query = Query(Sketch("s", (Actions(1), WhileSlot(1), Actions(1))), demos, 5, 5, None)
+    sent: list[str] = []
+    worker = rosette._worker()
+    original = type(worker).send
+    monkeypatch.setattr(type(worker), "send", lambda self, line: (sent.append(line), original(self, line))[1])
+    opening = rosette.opening(query, 8, 30)
+    assert len(sent) == 1 and sent[0].endswith("(limit 8))")
+    # the first line is solve's answer; with fewer than 8 fillings, the set is the two queries' set
+    assert opening.first.filled == rosette.solve(query, 30).filled
+    assert opening.more.complete and opening.first.filled not in opening.more.fills
+    two_queries = open_with_solve(Z3Backend(), query, 8, 30)
+    assert {opening.first.filled, *opening.more.fills} == {two_queries.first.filled, *two_queries.more.fills}
+    # unsat (a sketch too small) and a limit of 1 have no further fillings
+    unsat = rosette.opening(replace(query, sketch=Sketch("t", (Actions(3),))), 8, 30)
+    assert unsat.first.status == "unsat" and unsat.more is None
+    assert rosette.opening(query, 1, 30).more is None
 
 
 def test_the_default_tactic_is_set_only_where_z3_knows_it(tmp_path, monkeypatch):

@@ -75,6 +75,12 @@ class Backend(Protocol):
         """Up to `limit` distinct fillings (`enumerate_candidates` does it with `solve`)."""
         ...
 
+    def opening(self, query: Query, limit: int, timeout_s: float) -> Opening:
+        """A ladder step asked by a search that wants up to `limit` programs from its first satisfiable
+        step: the first answer, and with a sat one its further fillings (`open_with_solve` does it with
+        `solve` and `candidates`)."""
+        ...
+
     def describe(self) -> dict:
         """What to record in the provenance: solver binary, versions."""
         ...
@@ -95,6 +101,26 @@ class Candidates:
     complete: bool
     calls: tuple[float, ...]
     message: str | None = None
+
+
+@dataclass(frozen=True)
+class Opening:
+    """A ladder step's answer with its further fillings: `first` is what `solve` answers; with a sat
+    `first` and a limit above 1, `more` holds up to limit - 1 other fillings (its `calls` their checks'
+    seconds, `complete` whether no other exists), else `more` is None."""
+
+    first: Outcome
+    more: Candidates | None
+
+
+def open_with_solve(backend: Backend, query: Query, limit: int, timeout_s: float) -> Opening:
+    """An opening as two queries: `solve`, then `candidates` excluding its filling (the z3 backend's way:
+    its published results were found so, and one query would pick other models where more exist)."""
+    first = backend.solve(query, timeout_s)
+    if first.status != "sat" or limit <= 1:
+        return Opening(first, None)
+    return Opening(first, backend.candidates(replace(query, exclude=query.exclude + (first.filled,)), limit - 1,
+                                             timeout_s))
 
 
 def enumerate_candidates(backend: Backend, query: Query, limit: int, timeout_s: float) -> Candidates:

@@ -32,7 +32,7 @@ from pathlib import Path
 import sexpdata
 
 from plans_py.processes import child_preexec, launcher_script
-from plans_py.synth.backend import PREPROCESSING, Candidates, Outcome, Query
+from plans_py.synth.backend import PREPROCESSING, Candidates, Opening, Outcome, Query
 from plans_py.synth.sketches import (
     Actions,
     BlockFill,
@@ -271,6 +271,17 @@ def decode_answer(text: str, query: Query) -> tuple[str, FilledSketch | None, st
         return "error", None, f"Rosette model does not fit the sketch: {error}"
 
 
+def _collected(outcomes: list[Outcome]) -> Candidates:
+    """The answer lines of one query (at least one) as candidates: the fillings of the sat lines, and
+    the last line's status if it is not sat."""
+    found = tuple(o.filled for o in outcomes if o.status == "sat")
+    calls = tuple(o.seconds for o in outcomes)
+    last = outcomes[-1]
+    if not found:
+        return Candidates(last.status, (), last.status == "unsat", calls, last.message)
+    return Candidates("sat", found, last.status == "unsat", calls, last.message if last.status != "sat" else None)
+
+
 class _Worker:
     """One racket process; lines in, lines out.
 
@@ -389,13 +400,17 @@ class RosetteBackend:
         formula once and answers each filling on its own line, the next one after a blocking clause.
         Each line has the full timeout; one that times out or fails ends the enumeration with what was
         found (`complete` false), as `backend.enumerate_candidates` does with separate queries."""
-        outcomes = self._answers(query, limit, timeout_s)
-        found = tuple(o.filled for o in outcomes if o.status == "sat")
-        calls = tuple(o.seconds for o in outcomes)
-        last = outcomes[-1]
-        if not found:
-            return Candidates(last.status, (), last.status == "unsat", calls, last.message)
-        return Candidates("sat", found, last.status == "unsat", calls, last.message if last.status != "sat" else None)
+        return _collected(self._answers(query, limit, timeout_s))
+
+    def opening(self, query: Query, limit: int, timeout_s: float) -> Opening:
+        """The first answer and its further fillings from one query with a (limit N) field: the formula
+        is built once, where asking `solve` and then `candidates` builds it twice (most of a query's
+        time is building it). Where the step has more than `limit` fillings, which ones come back
+        differs from the two queries' (z3 continues from the first model's search)."""
+        outcomes = self._answers(query, limit if limit > 1 else None, timeout_s)
+        if outcomes[0].status != "sat" or limit <= 1:
+            return Opening(outcomes[0], None)
+        return Opening(outcomes[0], _collected(outcomes[1:]))
 
     def _answers(self, query: Query, limit: int | None, timeout_s: float) -> list[Outcome]:
         """The answer lines of one query, each with its own seconds (from the previous line) and

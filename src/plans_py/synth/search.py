@@ -37,7 +37,7 @@ from plans_py.dsl.syntax import parse, to_string
 from plans_py.dsl.vocab import Vocabulary
 from plans_py.formats.solutions import CHOICE_KEYS, RESULT_KEYS
 from plans_py.formats.specs import ProgramSpec
-from plans_py.synth.backend import Backend, Demo, Query, make_demos
+from plans_py.synth.backend import Backend, Candidates, Demo, Query, make_demos
 from plans_py.synth.choice import WITH_NEIGHBOURS, choose
 from plans_py.synth.filtering import FilterConfig, filter_steps
 from plans_py.synth.prior import ProgramPrior  # noqa: TC001 (a field type)
@@ -104,7 +104,10 @@ def solve_program(spec: ProgramSpec, backend: Backend, config: SearchConfig) -> 
                 continue  # unsat, told without a solver call (plans_py.synth.prune)
             query = Query(sketch, demos, config.vocab.num_actions, config.vocab.num_perceptions,
                           config.profile.max_iterations)
-            outcome = backend.solve(query, config.timeout_s)
+            # With candidates, a satisfiable step is asked for more at once (Backend.opening).
+            opening = (backend.opening(query, config.profile.candidates, config.timeout_s)
+                       if config.profile.candidates > 1 else None)
+            outcome = opening.first if opening is not None else backend.solve(query, config.timeout_s)
             result["longest_call_s"] = max(result["longest_call_s"], outcome.seconds)
             result["total_solver_s"] += outcome.seconds
             if outcome.status == "unsat":
@@ -120,8 +123,8 @@ def solve_program(spec: ProgramSpec, backend: Backend, config: SearchConfig) -> 
                 # _choose adds its calls' seconds to `result`, so it runs before `result` is copied
                 dropped = make_demos([(d.actions, d.perception_lists()) for i, d in enumerate(spec.demos)
                                       if i not in step.kept]) if config.choose in WITH_NEIGHBOURS else ()
-                chosen = _choose(ladder, ladder_step, outcome.filled, demos, backend, config, timeouts, result,
-                                 dropped)
+                chosen = _choose(ladder, ladder_step, outcome.filled, opening.more, demos, backend, config, timeouts,
+                                 result, dropped)
                 return {**result, **placed, **chosen}
             return {**result, **placed, **_accept(outcome.filled, demos, config, timeouts)}
     if not tried:
@@ -133,12 +136,12 @@ def solve_program(spec: ProgramSpec, backend: Backend, config: SearchConfig) -> 
     return {**result, "status": status, "message": message, "kept_demos": tried[0]}
 
 
-def _choose(ladder: tuple[Sketch, ...], first_step: int, first: FilledSketch, demos: tuple[Demo, ...],
-            backend: Backend, config: SearchConfig, timeouts: list[str], timing: dict,
+def _choose(ladder: tuple[Sketch, ...], first_step: int, first: FilledSketch, more: Candidates,
+            demos: tuple[Demo, ...], backend: Backend, config: SearchConfig, timeouts: list[str], timing: dict,
             dropped: tuple[Demo, ...] = ()) -> dict:
     """The program line of a profile with candidates: enumerate from the first satisfiable step (whose
-    first model is `first`) and the later steps of its part (`Profile.part`) within `extra_cost`, then
-    choose among the programs.
+    first model is `first`, and `more` its further fillings, from Backend.opening) and the later steps
+    of its part (`Profile.part`) within `extra_cost`, then choose among the programs.
 
     A later step is asked only when its shape (its if/while slots in order) is new: the Karel ladder's
     nine one-loop sketches differ only in the bound of the block before the loop, and asking each of
@@ -156,7 +159,7 @@ def _choose(ladder: tuple[Sketch, ...], first_step: int, first: FilledSketch, de
     shapes_found = {_shape(ladder[first_step]): first_step}
     part = profile.part(config.env, first_step)
 
-    def ask(step: int, wanted: int, known: tuple[FilledSketch, ...] = ()) -> bool:
+    def ask(step: int, wanted: int) -> bool:
         """Ask `ladder[step]` for `wanted` programs not found yet; whether it gave any."""
         sketch = ladder[step]
         if config.prune and not may_fit(sketch, demos, profile.max_iterations):
@@ -164,8 +167,11 @@ def _choose(ladder: tuple[Sketch, ...], first_step: int, first: FilledSketch, de
         # What is already found and fits this sketch is excluded, so the calls go to new programs.
         found_here = [fill_for(program, sketch, config.vocab) for program in programs.values()]
         query = Query(sketch, demos, config.vocab.num_actions, config.vocab.num_perceptions, profile.max_iterations,
-                      tuple(f for f in found_here if f is not None) + known)
-        answer = backend.candidates(query, wanted, config.timeout_s)
+                      tuple(f for f in found_here if f is not None))
+        return take(sketch, backend.candidates(query, wanted, config.timeout_s))
+
+    def take(sketch: Sketch, answer: Candidates, known: tuple[FilledSketch, ...] = ()) -> bool:
+        """Keep the programs of `answer` (after `known`) that pass the checks; whether it gave any."""
         if answer.calls:
             timing["longest_call_s"] = max(timing["longest_call_s"], *answer.calls)
             timing["total_solver_s"] += sum(answer.calls)
@@ -184,7 +190,7 @@ def _choose(ladder: tuple[Sketch, ...], first_step: int, first: FilledSketch, de
     for step in range(first_step, part.stop):
         sketch = ladder[step]
         if step == first_step:
-            ask(step, profile.candidates - 1, (first,))
+            take(sketch, more, (first,))
         elif (sketch.cost <= limit_cost and _shape(sketch) not in shapes_found and profile.extra_candidates > 0
               and ask(step, profile.extra_candidates)):
             shapes_found[_shape(sketch)] = step

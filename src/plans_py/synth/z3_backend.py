@@ -36,7 +36,7 @@ import time
 
 import z3
 
-from plans_py.synth.backend import PREPROCESSING, Candidates, Demo, Outcome, Query
+from plans_py.synth.backend import PREPROCESSING, Candidates, Demo, Opening, Outcome, Query, open_with_solve
 from plans_py.synth.sketches import (
     Actions,
     BlockFill,
@@ -462,6 +462,11 @@ class Z3Backend:
             status, message = "error", f"z3: {error}"
         complete = status == "unsat"
         return Candidates("sat" if found else status, tuple(found), complete, tuple(calls), message)
+
+    def opening(self, query: Query, limit: int, timeout_s: float) -> Opening:
+        """`solve`, then `candidates` excluding its filling: building the formula twice costs little
+        in-process, and it is how the published z3 results were found."""
+        return open_with_solve(self, query, limit, timeout_s)
 
     def describe(self) -> dict:
         return {"backend": "z3", "z3": z3.get_version_string(), "in_process": True}
