@@ -14,8 +14,11 @@ program of warm-up each, outside the measurement):
   steps that plans_py.synth.prune rules out skipped;
 * `z3`: the in-process backend;
 * `rosette-unpruned`, `z3-unpruned`: the same, asking every ladder step (`SearchConfig.prune` off);
+* `rosette-two-queries`: `rosette`, but a ladder step that opens the candidates asks `solve` and then
+  `candidates` (the formula built twice), as the search did before `Backend.opening` (2026-12-21);
 * with `--worker-rev REV`, `rosette@REV`: `rosette` with the worker.rkt of git revision REV (read with
-  `git show`, run from a temporary directory): the worker as it was, beside the worker as it is.
+  `git show`, run from a temporary directory): the worker as it was, beside the worker as it is; and
+  `rosette-two-queries@REV`, both as they were.
 
 By default the four setups after `rosette-before` run (--setups picks others; --worker-rev adds its own).
 
@@ -80,6 +83,33 @@ class AskAgain:
         self.inner.close()
 
 
+@dataclass
+class TwoQueries:
+    """A backend whose ladder steps with candidates ask `solve`, then `candidates` (two formulas), as
+    the search did before `Backend.opening`."""
+
+    inner: Backend
+
+    @property
+    def name(self) -> str:
+        return self.inner.name
+
+    def solve(self, query: Query, timeout_s: float) -> Outcome:
+        return self.inner.solve(query, timeout_s)
+
+    def candidates(self, query: Query, limit: int, timeout_s: float) -> Candidates:
+        return self.inner.candidates(query, limit, timeout_s)
+
+    def opening(self, query: Query, limit: int, timeout_s: float) -> Opening:
+        return open_with_solve(self, query, limit, timeout_s)
+
+    def describe(self) -> dict:
+        return self.inner.describe()
+
+    def close(self) -> None:
+        self.inner.close()
+
+
 def rosette_with(tactic: str) -> RosetteBackend:
     """A Rosette backend whose worker gets z3's `tactic` setting ("preprocess" or "default")."""
     saved = os.environ.get(TACTIC_VARIABLE)
@@ -121,6 +151,7 @@ SETUPS = {
     "rosette-before": (lambda: AskAgain(rosette_with("default")), False),
     "rosette-unpruned": (lambda: rosette_with("preprocess"), False),
     "rosette": (lambda: rosette_with("preprocess"), True),
+    "rosette-two-queries": (lambda: TwoQueries(rosette_with("preprocess")), True),
     "z3-unpruned": (Z3Backend, False),
     "z3": (Z3Backend, True),
 }
@@ -138,11 +169,15 @@ def main() -> None:
     parser.add_argument("--filter", default="none")
     parser.add_argument("--timeout", type=float, default=30.0)
     parser.add_argument("--setups", default=DEFAULT_SETUPS, help=f"comma-separated, of {', '.join(SETUPS)}")
-    parser.add_argument("--worker-rev", help="also run `rosette` with the worker.rkt of this git revision, first")
+    parser.add_argument("--worker-rev", help="also run `rosette` with the worker.rkt of this git revision, first "
+                        "(unless --setups names rosette@REV or rosette-two-queries@REV, the same with two queries)")
     args = parser.parse_args()
     if args.worker_rev:
-        SETUPS[f"rosette@{args.worker_rev}"] = (lambda: rosette_at(args.worker_rev), True)
-        args.setups = f"rosette@{args.worker_rev},{args.setups}"
+        rev = args.worker_rev
+        SETUPS[f"rosette@{rev}"] = (lambda: rosette_at(rev), True)
+        SETUPS[f"rosette-two-queries@{rev}"] = (lambda: TwoQueries(rosette_at(rev)), True)
+        if f"@{rev}" not in args.setups:
+            args.setups = f"rosette@{rev},{args.setups}"
     if args.specs is None:
         args.specs = Path(tempfile.mkdtemp()) / "oracle.h5"
         oracle_specs(args.dataset, args.specs)
@@ -173,7 +208,8 @@ def main() -> None:
           f"filter {args.filter}")
     print("\n".join(timing_table(results, walls)))
     for before, after in (("rosette-before", "rosette"), ("rosette-unpruned", "rosette"), ("z3-unpruned", "z3"),
-                          (f"rosette@{args.worker_rev}", "rosette")):
+                          (f"rosette@{args.worker_rev}", "rosette"), ("rosette-two-queries", "rosette"),
+                          (f"rosette-two-queries@{args.worker_rev}", "rosette")):
         if before in walls and after in walls:
             print(f"{before} / {after} wall time: {walls[before] / walls[after]:.2f}x")
 

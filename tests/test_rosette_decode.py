@@ -4,10 +4,11 @@
 from __future__ import annotations
 
 import pytest
+import sexpdata
 
 from plans_py.synth.backend import Query, make_demos
-from plans_py.synth.rosette_backend import decode_answer
-from plans_py.synth.sketches import Actions, BlockFill, IfFill, IfSlot, Sketch, WhileFill, WhileSlot
+from plans_py.synth.rosette_backend import decode_answer, encode_query
+from plans_py.synth.sketches import Actions, BlockFill, FilledSketch, IfFill, IfSlot, Sketch, WhileFill, WhileSlot
 
 SKETCH = Sketch("s", (Actions(2), WhileSlot(2), Actions(1)))
 QUERY = Query(SKETCH, make_demos([((0,), ((True, False), (False, False)))]), 3, 2, None)
@@ -65,3 +66,21 @@ def test_a_malformed_answer_is_an_error_with_a_message(line, says):
 def test_unsat_and_racket_errors():
     assert decode_answer("(unsat)", QUERY) == ("unsat", None, None)
     assert decode_answer('(error "boom #t")', QUERY) == ("error", None, "racket: boom #t")
+
+
+def test_a_query_line_is_the_s_expression_of_all_its_fields():
+    """encode_query writes the demos' text once per filter step; the line is still that of the whole list."""
+    s = sexpdata.Symbol
+    demos = make_demos([((0, 1), ((True, False), (False, True), (False, False))), ((2,), ((False, False),) * 2)])
+    exclude = FilledSketch(SKETCH, (BlockFill((0,)), WhileFill(1, True, (1,)), BlockFill(())))
+    for query, limit in ((Query(SKETCH, demos, 3, 2, None), None), (Query(SKETCH, demos, 3, 2, 4, (exclude,)), 8)):
+        expected = [s("query"), [s("actions"), 3], [s("percepts"), 2],
+                    [s("loop"), s("real") if query.max_iterations is None else query.max_iterations],
+                    [s("sketch"), [s("block"), 2], [s("while"), 2], [s("block"), 1]],
+                    [s("demos"), [[0, 1], [1, 0, 0, 1, 0, 0]], [[2], [0, 0, 0, 0]]]]
+        if query.exclude:
+            expected.append([s("exclude"), [[s("block"), [0]], [s("while"), 1, 1, [1]], [s("block"), []]]])
+        if limit is not None:
+            expected.append([s("limit"), limit])
+        assert encode_query(query, limit) == sexpdata.dumps(expected)
+        assert encode_query(query, limit) == encode_query(query, limit)  # the second from the kept demos

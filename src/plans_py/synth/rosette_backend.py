@@ -18,6 +18,7 @@ finds them without a source checkout; `raco test src/plans_py/rosette` runs thei
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import select
 import shutil
@@ -32,7 +33,7 @@ from pathlib import Path
 import sexpdata
 
 from plans_py.processes import child_preexec, launcher_script
-from plans_py.synth.backend import PREPROCESSING, Candidates, Opening, Outcome, Query
+from plans_py.synth.backend import PREPROCESSING, Candidates, Demo, Opening, Outcome, Query
 from plans_py.synth.sketches import (
     Actions,
     BlockFill,
@@ -128,15 +129,25 @@ def encode_query(query: Query, limit: int | None = None) -> str:
         raise ValueError(f"sketch {query.sketch.name}: nested sketches need real loop semantics "
                          f"(profile with max_iterations None), got max_iterations={query.max_iterations}")
     slots = [encode_slot(slot) for slot in query.sketch.slots]
-    demos = [[list(d.actions), [int(b) for row in d.perceptions for b in row]] for d in query.demos]
     loop = s("real") if query.max_iterations is None else query.max_iterations
-    expr = [s("query"), [s("actions"), query.num_actions], [s("percepts"), query.num_perceptions],
-            [s("loop"), loop], [s("sketch"), *slots], [s("demos"), *demos]]
+    fields = [s("query"), [s("actions"), query.num_actions], [s("percepts"), query.num_perceptions],
+              [s("loop"), loop], [s("sketch"), *slots]]
+    rest = []
     if query.exclude:  # only then: a query without exclusions stays the line it always was
-        expr.append([s("exclude"), *([encode_fill(fill) for fill in filled.fills] for filled in query.exclude)])
+        rest.append([s("exclude"), *([encode_fill(fill) for fill in filled.fills] for filled in query.exclude)])
     if limit is not None:
-        expr.append([s("limit"), limit])
-    return sexpdata.dumps(expr).replace("\n", " ")
+        rest.append([s("limit"), limit])
+    # The line is the S-expression of the list of all fields; the demos are its bulk and the same in
+    # every query of a filter step, so their text is made once.
+    parts = [sexpdata.dumps(field) for field in fields] + [_demos_field(query.demos)]
+    return ("(" + " ".join(parts + [sexpdata.dumps(field) for field in rest]) + ")").replace("\n", " ")
+
+
+@functools.lru_cache(maxsize=16)
+def _demos_field(demos: tuple[Demo, ...]) -> str:
+    """(demos ((a0 ...) (b0 ...)) ...): each demo's actions and its perceptions flattened row-major, 0/1."""
+    rows = [[list(d.actions), [int(b) for row in d.perceptions for b in row]] for d in demos]
+    return sexpdata.dumps([sexpdata.Symbol("demos"), *rows])
 
 
 def encode_slot(slot: Slot) -> list:
