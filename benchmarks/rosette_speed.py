@@ -3,8 +3,9 @@
     python benchmarks/rosette_speed.py DATASET [--specs specs.h5] [--n 200] [--profile plans-py]
         [--choose prior --prior prior.json] [--filter none]
 
-Three setups solve the first n programs one after the other in one process (warm workers, one
-program of warm-up each, outside the measurement):
+The setups solve the first n programs in one process, program by program, each program by every
+setup in turn (warm workers, one program of warm-up each, outside the measurement), so that a machine
+whose speed drifts during the run slows them alike:
 
 * `rosette-before`: z3's own strategy (`$PLANS_ROSETTE_Z3_TACTIC=default`) and candidates asked as
   separate queries, each excluding the fillings found before (`backend.enumerate_candidates`), every
@@ -192,17 +193,24 @@ def main() -> None:
         truth = {s.id: parse(dataset.program_tokens(s.id), vocab) for s in program_specs}
 
     names = args.setups.split(",")
-    results: dict[str, list[dict]] = {}
-    walls: dict[str, float] = {}
+    results: dict[str, list[dict]] = {name: [] for name in names}
+    walls = dict.fromkeys(names, 0.0)
+    setups = {}
     for name in names:
         make, prune = SETUPS[name]
-        backend, setup = make(), dataclasses.replace(config, prune=prune)
-        solve_program(program_specs[0], backend, setup)  # warm-up: the worker's start, z3's load
-        start = time.perf_counter()
-        results[name] = [solve_program(spec, backend, setup) for spec in program_specs]
-        walls[name] = time.perf_counter() - start
+        setups[name] = (make(), dataclasses.replace(config, prune=prune))
+        solve_program(program_specs[0], *setups[name])  # warm-up: the worker's start, z3's load
+    # Program by program, every setup in turn: a machine whose speed drifts during the run (a shared
+    # host) slows every setup alike, so the ratios hold where the absolute seconds do not.
+    for i, spec in enumerate(program_specs):
+        for name in names:
+            start = time.perf_counter()
+            results[name].append(solve_program(spec, *setups[name]))
+            walls[name] += time.perf_counter() - start
+        if (i + 1) % 20 == 0:
+            print(f"{i + 1} programs: " + ", ".join(f"{name} {walls[name]:.1f} s" for name in names), file=sys.stderr)
+    for backend, _ in setups.values():
         backend.close()
-        print(f"[{name}] done in {walls[name]:.1f} s", file=sys.stderr)
 
     print(f"{len(program_specs)} programs of {args.specs}, profile {args.profile}, choose {args.choose}, "
           f"filter {args.filter}")
