@@ -20,8 +20,9 @@
 ;; must differ from on some effective hole (a block's length or an action within it, a perception index,
 ;; a while negation), and optionally (limit N): the answer is then up to N lines, each a filling that
 ;; differs from the exclusions and from every line before it, ending early with (unsat) (or an error)
-;; when no other filling exists. The formula is built and sent to z3 once; each further filling is one
-;; blocking clause and one more check on the same z3 (plans_py.synth.rosette_backend's `candidates`).
+;; when no other filling exists. One z3 answers the whole query: each further filling is one blocking
+;; clause and one more check on it (plans_py.synth.rosette_backend's `candidates`). The demonstrations
+;; join the formula only as counterexamples (`answer-each`): a model is checked on the others first.
 ;; TACTIC, if given, becomes z3's tactic.default_tactic: the preprocessing that plans_py's z3 backend
 ;; also runs (plans_py.synth.backend.PREPROCESSING), several times faster on these formulas than z3's
 ;; default strategy (docs/synthesizer.md, "Backends").
@@ -282,7 +283,9 @@
     (apply || (for/list ([k counts])
                 (&& (= (repeat-hole-count h) k) (vector-ref (vector-ref after (min k (+ n 1))) w))))))
 
-(define (run-demo holes demo num-percepts loop-bound)
+;; Whether a run of the holes on one demonstration can end where it ends: a Boolean term over the
+;; holes, or #t / #f for concrete holes.
+(define (ends-at-end holes demo num-percepts loop-bound)
   (define acts (list->vector (first demo)))
   (define n (vector-length acts))
   (define flat (list->vector (map (lambda (b) (= b 1)) (second demo))))
@@ -290,9 +293,27 @@
                  (for/list ([k num-percepts]) (vector-ref flat (+ (* v num-percepts) k)))))
   (define start (empty-reach n))
   (vector-set! start 0 #t)
-  (define end (step-seq holes start acts rows n loop-bound #t))
-  ;; the run must end exactly where the demonstration ends
-  (assert (vector-ref end n)))
+  (vector-ref (step-seq holes start acts rows n loop-bound #t) n))
+
+;; the run must end exactly where the demonstration ends
+(define (run-demo holes demo num-percepts loop-bound)
+  (assert (ends-at-end holes demo num-percepts loop-bound)))
+
+;; Whether concrete holes (`concrete-hole`) reproduce the demonstration.
+(define (reproduces? holes demo num-percepts loop-bound)
+  (eq? #t (ends-at-end holes demo num-percepts loop-bound)))
+
+;; The hole with every symbolic constant replaced by its value in `sol` (a complete solution).
+(define (concrete-hole h sol)
+  (define (ev x) (evaluate x sol))
+  (define (each hs) (for/list ([x hs]) (concrete-hole x sol)))
+  (match h
+    [(block-hole len acts) (block-hole (ev len) (map ev acts))]
+    [(if-hole p t e) (if-hole (ev p) (concrete-hole t sol) (concrete-hole e sol))]
+    [(while-hole p neg b) (while-hole (ev p) (ev neg) (concrete-hole b sol))]
+    [(seq-while-hole p neg b) (seq-while-hole (ev p) (ev neg) (each b))]
+    [(seq-if-hole p t e) (seq-if-hole (ev p) (each t) (each e))]
+    [(repeat-hole c counts b) (repeat-hole (ev c) counts (each b))]))
 
 (define (hole-constants h)
   (match h
@@ -372,22 +393,45 @@
   (for ([fills (optional-fields q 'exclude)])
     (unless (= (length fills) (length holes)) (error 'query "excluded filling ~a does not fit the sketch" fills))
     (assert (! (filling-equals holes fills))))
-  ;; What `solve` does, on a solver kept for the further checks: the assumptions and assertions made so
-  ;; far (hole ranges, exclusions) and those of running every demonstration.
-  (define post (result-state (with-vc vc-true (for ([demo (fields q 'demos)]) (run-demo holes demo num-percepts loop-bound)))))
+  ;; Counterexample-guided: z3 first sees the hole ranges, the exclusions and the first demonstration
+  ;; only. A model is run on every other demonstration with its holes made concrete (the same
+  ;; interpreter, which then folds to #t or #f without building a formula); the first one it does not
+  ;; reproduce joins the formula and z3 checks again. A model that reproduces them all is an answer,
+  ;; then blocked for the next one. Most fillings that fit one or two demonstrations fit all ten, so
+  ;; the formula is a fraction of all the demonstrations' (most of a query's time is building and
+  ;; encoding it), and the answers are exactly the fillings that reproduce every demonstration: unsat
+  ;; on some of them is unsat on all, and no answer skips a check.
   (define solver (current-solver))
   (define constants (append-map hole-constants holes))
   (solver-clear solver)
-  (solver-assert solver (list (vc-assumes (vc)) (vc-asserts (vc)) (vc-assumes post) (vc-asserts post)))
+  (solver-assert solver (list (vc-assumes (vc)) (vc-asserts (vc))))
+  (define demos (list->vector (fields q 'demos)))
+  (define asked (make-vector (vector-length demos) #f))
+  (define (ask-demo! i)
+    (vector-set! asked i #t)
+    (define post (result-state (with-vc vc-true (run-demo holes (vector-ref demos i) num-percepts loop-bound))))
+    (solver-assert solver (list (vc-assumes post) (vc-asserts post))))
+  (when (positive? (vector-length demos))
+    (ask-demo! 0))
   (let loop ([found 0])
     (define sol (solver-check solver))
     (cond
       [(sat? sol)
-       (define fills (let ([complete (complete-solution sol constants)]) (for/list ([h holes]) (hole-value h complete))))
-       (emit (cons 'sat fills))
-       (when (< (+ found 1) limit)
-         (solver-assert solver (list (! (filling-equals holes fills))))
-         (loop (+ found 1)))]
+       (define complete (complete-solution sol constants))
+       (define concrete (for/list ([h holes]) (concrete-hole h complete)))
+       (define failing
+         (for/first ([i (in-range (vector-length demos))]
+                     #:unless (vector-ref asked i)
+                     #:unless (reproduces? concrete (vector-ref demos i) num-percepts loop-bound))
+           i))
+       (cond
+         [failing (ask-demo! failing) (loop found)]
+         [else
+          (define fills (for/list ([h holes]) (hole-value h complete)))
+          (emit (cons 'sat fills))
+          (when (< (+ found 1) limit)
+            (solver-assert solver (list (! (filling-equals holes fills))))
+            (loop (+ found 1)))])]
       [(unsat? sol) (emit (list 'unsat))]
       [else (error 'query "z3 answered neither sat nor unsat: ~a" sol)]))
   (solver-clear solver))
@@ -459,6 +503,19 @@
     (define reply (answer (q '((block 0) (while 1) (block 1)) 'real demo-a demo-b)))
     (check-equal? (car reply) 'sat)
     (check-match reply `(sat (block ()) (while 0 0 (0)) (block (1)))))
+  (test-case "a model of the first demonstration that the second refutes is not answered"
+    ;; demo 1 alone: a loop on percept 0 or on percept 1 fits (both true at 0 and 1, false at 2); demo 2
+    ;; has percept 1 true at its exit, so only percept 0 fits both
+    (define d1 '((0 0 1) (1 1 1 1 0 0 0 0)))
+    (define d2 '((0 1) (1 0 0 1 0 0)))
+    (define (all-fills . demos)
+      (define out '())
+      (answer-each (append (apply q '((block 0) (while 1) (block 1)) 'real demos) '((limit 10)))
+                   (lambda (d) (set! out (cons d out))))
+      (list->set (filter (lambda (d) (eq? (car d) 'sat)) out)))
+    (check-equal? (all-fills d1 d2) (set '(sat (block ()) (while 0 0 (0)) (block (1)))))
+    (check-equal? (all-fills d2 d1) (all-fills d1 d2))
+    (check-true (> (set-count (all-fills d1)) 1)))
   (test-case "the run must end where the demonstration ends"
     (check-equal? (answer (q '((block 4)) 'real '((0) (1 0 1 0)))) '(sat (block (0))))
     (check-equal? (answer (q '((block 0) (while 1) (block 0)) 'real '((0 0) (1 0 1 0 1 0)))) '(unsat)))
