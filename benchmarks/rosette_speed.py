@@ -59,32 +59,6 @@ from solver import timing_table  # benchmarks/solver.py, beside this file
 
 
 @dataclass
-class AskAgain:
-    """A backend whose candidates are separate queries, each excluding the fillings found before."""
-
-    inner: Backend
-
-    @property
-    def name(self) -> str:
-        return self.inner.name
-
-    def solve(self, query: Query, timeout_s: float) -> Outcome:
-        return self.inner.solve(query, timeout_s)
-
-    def candidates(self, query: Query, limit: int, timeout_s: float) -> Candidates:
-        return enumerate_candidates(self.inner, query, limit, timeout_s)
-
-    def opening(self, query: Query, limit: int, timeout_s: float) -> Opening:
-        return open_with_solve(self, query, limit, timeout_s)
-
-    def describe(self) -> dict:
-        return self.inner.describe()
-
-    def close(self) -> None:
-        self.inner.close()
-
-
-@dataclass
 class TwoQueries:
     """A backend whose ladder steps with candidates ask `solve`, then `candidates` (two formulas), as
     the search did before `Backend.opening`."""
@@ -109,6 +83,14 @@ class TwoQueries:
 
     def close(self) -> None:
         self.inner.close()
+
+
+class AskAgain(TwoQueries):
+    """Two queries per opening, and candidates as separate queries, each excluding the fillings found
+    before."""
+
+    def candidates(self, query: Query, limit: int, timeout_s: float) -> Candidates:
+        return enumerate_candidates(self.inner, query, limit, timeout_s)
 
 
 def rosette_with(tactic: str) -> RosetteBackend:

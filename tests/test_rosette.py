@@ -124,16 +124,27 @@ def test_rosette_and_z3_agree_on_random_sketches(rosette, data, seed, bound):
                 assert run_filled(a.filled, demo.perceptions, bound, 40) == demo.actions
 
 
-def test_candidates_are_one_query_answered_line_by_line(rosette, monkeypatch):
-    # move move turnLeft and move turnLeft, front clear until the turn: the loop on frontIsClear starts
-    # after 0 or 1 moves
+def two_loop_starts() -> Query:
+    """move move turnLeft and move turnLeft, front clear until the turn: the loop on frontIsClear starts
+    after 0 or 1 moves."""
     clear, blocked = [True, False, False, False, False], [False] * 5
     demos = make_demos([((0, 0, 1), [clear, clear, blocked, blocked]), ((0, 1), [clear, blocked, blocked])])
-    query = Query(Sketch("s", (Actions(1), WhileSlot(1), Actions(1))), demos, 5, 5, None)
+    return Query(Sketch("s", (Actions(1), WhileSlot(1), Actions(1))), demos, 5, 5, None)
+
+
+def record_lines(rosette, monkeypatch) -> list[str]:
+    """The query lines sent to the worker from now on."""
     sent: list[str] = []
     worker = rosette._worker()
     original = type(worker).send
     monkeypatch.setattr(type(worker), "send", lambda self, line: (sent.append(line), original(self, line))[1])
+    return sent
+
+
+def test_candidates_are_one_query_answered_line_by_line(rosette, monkeypatch):
+    query = two_loop_starts()
+    demos = query.demos
+    sent = record_lines(rosette, monkeypatch)
     answer = rosette.candidates(query, 50, 30)
     assert len(sent) == 1 and sent[0].endswith("(limit 50))")
     assert answer.status == "sat" and answer.complete and len(answer.calls) == len(answer.fills) + 1
@@ -149,13 +160,8 @@ def test_candidates_are_one_query_answered_line_by_line(rosette, monkeypatch):
 
 
 def test_an_opening_is_one_query_with_the_first_answer_of_solve(rosette, monkeypatch):
-    clear, blocked = [True, False, False, False, False], [False] * 5
-    demos = make_demos([((0, 0, 1), [clear, clear, blocked, blocked]), ((0, 1), [clear, blocked, blocked])])
-    query = Query(Sketch("s", (Actions(1), WhileSlot(1), Actions(1))), demos, 5, 5, None)
-    sent: list[str] = []
-    worker = rosette._worker()
-    original = type(worker).send
-    monkeypatch.setattr(type(worker), "send", lambda self, line: (sent.append(line), original(self, line))[1])
+    query = two_loop_starts()
+    sent = record_lines(rosette, monkeypatch)
     opening = rosette.opening(query, 8, 30)
     assert len(sent) == 1 and sent[0].endswith("(limit 8))")
     # the first line is solve's answer; with fewer than 8 fillings, the set is the two queries' set
