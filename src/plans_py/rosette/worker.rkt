@@ -283,25 +283,34 @@
     (apply || (for/list ([k counts])
                 (&& (= (repeat-hole-count h) k) (vector-ref (vector-ref after (min k (+ n 1))) w))))))
 
-;; Whether a run of the holes on one demonstration can end where it ends: a Boolean term over the
-;; holes, or #t / #f for concrete holes.
-(define (ends-at-end holes demo num-percepts loop-bound)
+;; A demonstration as the interpreter reads it: its n actions, and its n + 1 perception rows (lists of
+;; Booleans). Read once per query: a model is checked on the same demonstrations again and again.
+(struct trace (acts rows n))
+
+(define (read-trace demo num-percepts)
   (define acts (list->vector (first demo)))
   (define n (vector-length acts))
   (define flat (list->vector (map (lambda (b) (= b 1)) (second demo))))
-  (define rows (for/vector ([v (in-range (+ n 1))])
-                 (for/list ([k num-percepts]) (vector-ref flat (+ (* v num-percepts) k)))))
+  (trace acts
+         (for/vector ([v (in-range (+ n 1))])
+           (for/list ([k num-percepts]) (vector-ref flat (+ (* v num-percepts) k))))
+         n))
+
+;; Whether a run of the holes on one trace can end where it ends: a Boolean term over the holes, or
+;; #t / #f for concrete holes.
+(define (ends-at-end holes t loop-bound)
+  (define n (trace-n t))
   (define start (empty-reach n))
   (vector-set! start 0 #t)
-  (vector-ref (step-seq holes start acts rows n loop-bound #t) n))
+  (vector-ref (step-seq holes start (trace-acts t) (trace-rows t) n loop-bound #t) n))
 
 ;; the run must end exactly where the demonstration ends
-(define (run-demo holes demo num-percepts loop-bound)
-  (assert (ends-at-end holes demo num-percepts loop-bound)))
+(define (run-demo holes t loop-bound)
+  (assert (ends-at-end holes t loop-bound)))
 
-;; Whether concrete holes (`concrete-hole`) reproduce the demonstration.
-(define (reproduces? holes demo num-percepts loop-bound)
-  (eq? #t (ends-at-end holes demo num-percepts loop-bound)))
+;; Whether concrete holes (`concrete-hole`) reproduce the trace.
+(define (reproduces? holes t loop-bound)
+  (eq? #t (ends-at-end holes t loop-bound)))
 
 ;; The hole with every symbolic constant replaced by its value in `sol` (a complete solution).
 (define (concrete-hole h sol)
@@ -405,11 +414,11 @@
   (define constants (append-map hole-constants holes))
   (solver-clear solver)
   (solver-assert solver (list (vc-assumes (vc)) (vc-asserts (vc))))
-  (define demos (list->vector (fields q 'demos)))
+  (define demos (for/vector ([demo (fields q 'demos)]) (read-trace demo num-percepts)))
   (define asked (make-vector (vector-length demos) #f))
   (define (ask-demo! i)
     (vector-set! asked i #t)
-    (define post (result-state (with-vc vc-true (run-demo holes (vector-ref demos i) num-percepts loop-bound))))
+    (define post (result-state (with-vc vc-true (run-demo holes (vector-ref demos i) loop-bound))))
     (solver-assert solver (list (vc-assumes post) (vc-asserts post))))
   (when (positive? (vector-length demos))
     (ask-demo! 0))
@@ -422,7 +431,7 @@
        (define failing
          (for/first ([i (in-range (vector-length demos))]
                      #:unless (vector-ref asked i)
-                     #:unless (reproduces? concrete (vector-ref demos i) num-percepts loop-bound))
+                     #:unless (reproduces? concrete (vector-ref demos i) loop-bound))
            i))
        (cond
          [failing (ask-demo! failing) (loop found)]

@@ -414,10 +414,11 @@ class RosetteBackend:
         return _collected(self._answers(query, limit, timeout_s))
 
     def opening(self, query: Query, limit: int, timeout_s: float) -> Opening:
-        """The first answer and its further fillings from one query with a (limit N) field: the formula
-        is built once, where asking `solve` and then `candidates` builds it twice (most of a query's
-        time is building it). Where the step has more than `limit` fillings, which ones come back
-        differs from the two queries' (z3 continues from the first model's search)."""
+        """The first answer and its further fillings from one query with a (limit N) field: one formula
+        and one round trip, where asking `solve` and then `candidates` makes two (a small saving since
+        the worker adds demonstrations as counterexamples: docs/synthesizer.md, "Rosette speed").
+        Where the step has more than `limit` fillings, which ones come back differs from the two
+        queries' (z3 continues from the first model's search)."""
         outcomes = self._answers(query, limit if limit > 1 else None, timeout_s)
         if outcomes[0].status != "sat" or limit <= 1:
             return Opening(outcomes[0], None)
