@@ -110,7 +110,7 @@ def _checkpoint_bytes(path: Path) -> bytes:
     """Tensors by name (dtype, shape, values) and the other entries by value, without run keys."""
     import torch
 
-    state = torch.load(path, map_location="cpu", weights_only=False)
+    state = torch.load(path, map_location="cpu", weights_only=True)  # never run code from a file it hashes
     parts: list[bytes] = []
 
     def visit(prefix: str, value) -> None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import stat
 import zipfile
 from collections.abc import Iterable
 from pathlib import Path
@@ -21,6 +22,7 @@ from plans_py.formats.specs import FORMAT as SPECS_FORMAT
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 ZIP_SIGNATURE = b"PK\x03\x04"
+IMAGE_SIGNATURES = (b"\x89PNG\r\n\x1a\n", b"GIF87a", b"GIF89a")
 # Text files larger than this are not sniffed further (no output of ours is near it but data.hdf5,
 # which the HDF5 signature identifies first).
 MAX_SNIFF_BYTES = 256 << 20
@@ -36,6 +38,7 @@ KINDS = {
     "results": "a results file of `plans evaluate`",
     "solve-meta": "the meta file of a `plans solve` output",
     "json": "a JSON file",
+    "image": "a PNG or GIF image",
     "other": "a file that is none of the pipeline's outputs",
 }
 
@@ -104,6 +107,8 @@ def file_kind(path: str | os.PathLike[str]) -> str:
         head = handle.read(8)
     if head == HDF5_SIGNATURE:
         return _hdf5_kind(path)
+    if head.startswith(IMAGE_SIGNATURES):
+        return "image"
     if head.startswith(ZIP_SIGNATURE):
         try:
             with zipfile.ZipFile(path) as archive:
@@ -125,6 +130,27 @@ def file_kind(path: str | os.PathLike[str]) -> str:
             return _json_kind(value)
     records = complete_lines_are_records(data)
     return "solutions" if records else "other"
+
+
+def special_kind(path: str | os.PathLike[str]) -> str | None:
+    """What a path that exists but is not a regular file or directory is (after symlinks), else None.
+
+    Writers replace their output by a rename, which would turn a FIFO, a device or a socket into a
+    regular file (or, for /dev/full, write nowhere): such outputs are refused, never replaced."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return None
+    for test, name in ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return None
+
+
+def refuse_special(path: str | os.PathLike[str], option: str = "--out") -> None:
+    if (found := special_kind(path)) is not None:
+        raise OutputError(f"{path}: is {found}, not a regular file; {option} names a file (choose another {option})")
 
 
 def same_path(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
@@ -157,6 +183,7 @@ def check_output(
             raise OutputError(f"{out}: is an input of this command ({source}); choose another {option}")
     if out.is_dir():
         raise OutputError(f"{out}: is a directory; {option} names a file")
+    refuse_special(out, option)
     if not out.exists():
         return
     found = file_kind(out)
@@ -175,6 +202,8 @@ def check_dataset_dir(out_dir: str | os.PathLike[str], partial_dir: str = ".part
         raise OutputError(f"{out_dir}: exists and is not a directory; OUT_DIR names a dataset directory")
     if not out_dir.is_dir():
         return
+    for name in ("data.hdf5", "id.txt", "generation.json"):
+        refuse_special(out_dir / name, "OUT_DIR")
     if (out_dir / "checkpoint.pt").exists():
         raise OutputError(f"{out_dir}: is a training run directory (holds checkpoint.pt); choose another OUT_DIR")
     if (out_dir / "config.toml").exists() and (out_dir / "dataset").is_dir():
@@ -203,6 +232,8 @@ def check_run_dir(run_dir: str | os.PathLike[str], dataset_dir: str | os.PathLik
         raise OutputError(f"{run_dir}: is the dataset directory, an input of this command; choose another --out")
     if not run_dir.is_dir():
         return
+    for name in ("checkpoint.pt", "config.json", "metrics.csv"):
+        refuse_special(run_dir / name)
     for name in ("data.hdf5", "id.txt"):
         if (run_dir / name).exists():
             raise OutputError(f"{run_dir}: holds {name} (a dataset directory); choose another --out")

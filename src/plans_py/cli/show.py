@@ -24,7 +24,13 @@ def show(dataset_dir: Path, program_id: str, demo_index: int, unseen: bool, out:
     """
     from plans_py.dsl.syntax import parse, to_string
     from plans_py.envs import environment
+    from plans_py.guards import check_output, dataset_files
 
+    if out is not None:
+        # Before the dataset is opened: a symlink or hard link named --out may point at one of its files.
+        if out.suffix.lower() not in (".png", ".gif"):
+            raise click.BadParameter(f"{out}: must end in .png or .gif", param_hint="--out")
+        check_output(out, "image", dataset_files(dataset_dir))
     with Dataset(dataset_dir) as dataset:
         if program_id.isdigit() and program_id not in dataset.file:
             index = int(program_id)
@@ -57,17 +63,16 @@ def show(dataset_dir: Path, program_id: str, demo_index: int, unseen: bool, out:
                 click.echo(f"state {t}:\n{env.describe_observation(state)}")
             return
         from plans_py.envs.karel_render import demo_labels, render_strip, save_gif
+        from plans_py.files import atomic_path
 
         frames = [env.render_observation(state) for state in states]
         labels = []
         for label, vector in zip(demo_labels(names), perceptions, strict=True):
             shown = env.perception_label(vector)  # "" where the picture shows the perceptions (Karel)
             labels.append(f"{label}\n{shown}" if shown else label)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        if out.suffix.lower() == ".gif":
-            save_gif(out, frames, labels)
-        elif out.suffix.lower() == ".png":
-            render_strip(frames, labels).save(out)
-        else:
-            raise click.BadParameter("must end in .png or .gif", param_hint="--out")
+        with atomic_path(out) as tmp:
+            if out.suffix.lower() == ".gif":
+                save_gif(tmp, frames, labels)
+            else:
+                render_strip(frames, labels).save(tmp, format="PNG")
         click.echo(f"wrote {out}")

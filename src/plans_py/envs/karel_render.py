@@ -80,4 +80,5 @@ def demo_labels(action_names: Sequence[str]) -> list[str]:
 
 def save_gif(path, frames: Sequence[Image.Image], labels: Sequence[str], ms_per_frame: int = 600) -> None:
     tiles = [_labelled(f, label) for f, label in zip(frames, labels, strict=True)]
-    tiles[0].save(path, save_all=True, append_images=tiles[1:], duration=ms_per_frame, loop=0)
+    # The format is named: callers write to a temporary name (files.atomic_path) without the suffix.
+    tiles[0].save(path, format="GIF", save_all=True, append_images=tiles[1:], duration=ms_per_frame, loop=0)

@@ -4,10 +4,17 @@ same network can be measured at several points of its training.
 
 A checkpoint is written atomically (temp file + rename), so an interruption leaves either the old
 checkpoint or the new one, never half of one.
+
+A checkpoint is read with `torch.load(weights_only=True)`: only tensors and plain values (dicts, lists,
+tuples, strings, numbers) are unpickled, so a file that would run code or build other objects on load
+is refused with one line naming it, before anything in it is used. Its fields are then checked
+(`check_fields`) so that a damaged or foreign checkpoint is one line naming the field, not a KeyError.
 """
 
 from __future__ import annotations
 
+import pickle
+import re
 from collections.abc import Callable
 from pathlib import Path
 
@@ -15,6 +22,7 @@ import torch
 
 from plans_py.files import atomic_path
 from plans_py.neural.data import Shapes
+from plans_py.neural.model import ARCHITECTURES
 
 CHECKPOINT = "checkpoint.pt"
 CONFIG = "config.json"
@@ -56,12 +64,62 @@ def load_checkpoint(run_dir: Path, map_location: str | torch.device = "cpu", ste
     if not path.exists():
         raise CheckpointError(f"{path}: no checkpoint; train one with `plans train DATASET_DIR --out {run_dir}`")
     try:
-        state = torch.load(path, map_location=map_location, weights_only=False)
+        state = torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as error:
+        raise CheckpointError(f"{path}: refused: {_unsafe_reason(error)}") from None
     except Exception as error:  # torch raises many kinds here; all mean "not a checkpoint we can read"
-        raise CheckpointError(f"{path}: not a readable checkpoint ({type(error).__name__}: {error})") from None
-    if not isinstance(state, dict) or state.get("format") != FORMAT:
-        raise CheckpointError(f"{path}: not a plans-py checkpoint (expected format {FORMAT!r})")
+        reason = str(error).strip().splitlines()[0] if str(error).strip() else ""
+        raise CheckpointError(f"{path}: not a readable checkpoint ({type(error).__name__}: {reason})") from None
+    check_fields(path, state)
     return state
+
+
+def _unsafe_reason(error: Exception) -> str:
+    """torch's weights-only refusal in one line: which global the file asked to load, when it says."""
+    found = re.search(r"GLOBAL ([\w.]+)", str(error))
+    what = f" (it asks for {found.group(1)})" if found else ""
+    return (f"the file holds objects other than tensors and plain values{what}; plans-py loads checkpoints "
+            "with weights_only=True and never runs code from them")
+
+
+# The fields every consumer reads (train's resume, infer, `plans reproduce`'s stage checks), and their types.
+_REQUIRED = {"arch": str, "shapes": dict, "config": dict, "step": int, "model": dict, "optimizer": dict}
+_OPTIONAL = {"dataset": str, "dataset_identity": str, "elapsed_s": (int, float)}
+_SHAPE_FIELDS = {"env": str, "frame": (list, tuple), "num_actions": int, "num_perceptions": int, "max_len": int}
+
+
+def _field_type(path: Path, where: str, value: object, expected: type | tuple[type, ...]) -> None:
+    if isinstance(value, bool) or not isinstance(value, expected):
+        names = " or ".join(t.__name__ for t in (expected if isinstance(expected, tuple) else (expected,)))
+        raise CheckpointError(f"{path}: field {where!r} is {type(value).__name__}, expected {names}")
+
+
+def check_fields(path: Path, state: object) -> None:
+    """Refuse, naming the field, a checkpoint that lacks or mistypes what the code reads from it."""
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: not a plans-py checkpoint (expected field 'format' = {FORMAT!r})")
+    for name, expected in _REQUIRED.items():
+        if name not in state:
+            raise CheckpointError(
+                f"{path}: field {name!r} is missing (a plans-py checkpoint has {', '.join(_REQUIRED)})")
+        _field_type(path, name, state[name], expected)
+    for name, expected in _OPTIONAL.items():
+        if name in state:
+            _field_type(path, name, state[name], expected)
+    if state["arch"] not in ARCHITECTURES:
+        raise CheckpointError(f"{path}: field 'arch' is {state['arch']!r}, expected one of {', '.join(ARCHITECTURES)}")
+    if state["step"] < 0:
+        raise CheckpointError(f"{path}: field 'step' is {state['step']}, expected >= 0")
+    for name, expected in _SHAPE_FIELDS.items():
+        if name not in state["shapes"]:
+            raise CheckpointError(f"{path}: field 'shapes.{name}' is missing")
+        _field_type(path, f"shapes.{name}", state["shapes"][name], expected)
+    k = state["config"].get("k")
+    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+        raise CheckpointError(f"{path}: field 'config.k' is {k!r}, expected an integer >= 1")
+    for key, value in state["model"].items():
+        if not isinstance(value, torch.Tensor):
+            raise CheckpointError(f"{path}: field 'model.{key}' is {type(value).__name__}, expected a tensor")
 
 
 def restore(path: Path, module: torch.nn.Module | torch.optim.Optimizer, saved: dict) -> None:

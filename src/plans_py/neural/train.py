@@ -249,7 +249,11 @@ def _resume_state(run_dir: Path, config: TrainConfig) -> dict | None:
     if not (run_dir / "checkpoint.pt").exists():
         return None
     state = read_checkpoint(run_dir)
-    saved = TrainConfig(**state["config"])
+    try:
+        saved = TrainConfig(**state["config"])
+    except (TypeError, ValueError) as error:  # an unknown or invalid field of a damaged or foreign checkpoint
+        raise CheckpointError(f"{run_dir / 'checkpoint.pt'}: field 'config' does not hold a training config "
+                              f"({error})") from None
     # steps (to train further), device and the kept copies may change on resume; anything else
     # would silently mix runs.
     for field in dataclasses.fields(TrainConfig):
