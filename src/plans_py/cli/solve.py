@@ -33,9 +33,9 @@ from plans_py.synth.sketches import PROFILES
               "bounds (bodies <= 3 actions, <= 4 loop iterations, silent exit); plans-py: the paper's ladders, "
               "several candidate programs per satisfiable step (see --choose).")
 @click.option("--choose", type=click.Choice(CHOICES), default="first", show_default=True,
-              help="With --profile plans-py, which consistent program to keep: the first found; the likeliest "
-              "of all candidates and their rewritten surface forms under --prior; or vote: the candidate (or its "
-              "IF/WHILE neighbour) that most of the seen demos the filter dropped agree with, then --prior; or "
+              help="With --profile plans-py, which consistent program to keep: the first found; or prior: the "
+              "likeliest of all candidates and their rewritten surface forms under --prior; or vote: the candidate "
+              "(or its IF/WHILE neighbour) that most of the seen demos the filter dropped agree with, then --prior; or "
               "posterior (Karel): vote, with --prior times how likely demo2program's generator was to draw the "
               "kept demos' worlds for each program; or bayes (Karel): the posterior's program likeliest to reproduce "
               "unseen demos, grouping the candidates that behave alike (docs/synthesizer.md).")

@@ -16,7 +16,9 @@ from plans_py.neural.model import ARCHITECTURES
               help="Run directory: checkpoint.pt, config.json, metrics.csv.")
 @click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False, path_type=Path),
               help="TOML file; its [train] table is read (other tables are ignored). Options below override it.")
-@click.option("--arch", type=click.Choice(ARCHITECTURES), help="plans (the paper's seq2seq, default) or aligned.")
+@click.option("--arch", type=click.Choice(ARCHITECTURES),
+              help="plans (the paper's seq2seq, default), aligned (ours: per-frame heads, no decoder) or paired "
+                   "(ours: aligned with a CNN over each frame pair, for ViZDoom); docs/neural.md.")
 @click.option("--steps", type=click.IntRange(1), help="Total training steps (default 10000).")
 @click.option("--batch-size", type=click.IntRange(1), help="Programs per step, k demos each (default 32).")
 @click.option("--device", callback=check_device_option,
