@@ -14,11 +14,33 @@ install: $(STAMP)
 test: $(STAMP) test-rosette
 	$(PY) -m pytest -q
 
-# The Racket files' own rackunit tests (module+ test), where Racket is installed.
+# The Racket files' own rackunit tests (module+ test), where Racket and Rosette are installed. They get
+# the z3 that the Python side gives the Rosette worker (find_z3: $PLANS_Z3, else the z3-solver wheel's
+# beside $(PY), else z3 on PATH) as $PLANS_Z3, which worker.rkt's use-z3! reads; with none of those,
+# Rosette's own (<package>/bin/z3, absent after an offline raco pkg install), else a skip line.
 RKT_DIR := src/plans_py/rosette
+RACO ?= raco
+RACKET ?= racket
+FIND_Z3 := from plans_py.synth.rosette_backend import find_z3; print(find_z3() or "")
+# Rosette's solver path, <package>/rosette/solver/smt/../../../bin/z3, from its main.rkt: simplified as
+# text, since main.rkt/.. is no directory to the file system.
+ROSETTE_OWN_Z3 := (exit (if (file-exists? (simplify-path (build-path (collection-file-path "main.rkt" "rosette") \
+	(quote up) (quote up) "bin" "z3") \#f)) 0 1))
 test-rosette:
-	@if command -v raco >/dev/null 2>&1; then raco test $(RKT_DIR); \
-	else echo "test-rosette: skipped, raco (Racket) is not on PATH (apt-get install racket; raco pkg install rosette)"; fi
+	@if ! command -v $(RACO) >/dev/null 2>&1; then \
+	  echo "test-rosette: skipped, raco (Racket) is not on PATH (apt-get install racket; raco pkg install rosette)"; \
+	elif ! $(RACKET) -l racket/base -l rosette -e '(void)' >/dev/null 2>&1; then \
+	  echo "test-rosette: skipped, Rosette is not installed for $(RACKET) (raco pkg install rosette)"; \
+	else \
+	  z3=$$( { [ -x $(PY) ] && $(PY) -c '$(FIND_Z3)'; } || command -v z3 || true); \
+	  if [ -n "$$z3" ]; then \
+	    echo "test-rosette: z3 $$z3"; PLANS_Z3="$$z3" $(RACO) test $(RKT_DIR); \
+	  elif $(RACKET) -l racket/base -e '$(ROSETTE_OWN_Z3)'; then \
+	    echo "test-rosette: z3 Rosette's own"; $(RACO) test $(RKT_DIR); \
+	  else \
+	    echo "test-rosette: skipped, no z3 for Rosette: none from \$$PLANS_Z3, beside $(PY) or on PATH, and Rosette has no bin/z3 (make install; scripts/install-rosette.sh)"; \
+	  fi; \
+	fi
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
