@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-rosette test-slow lint demo reproduce readme-results benchmarks vizdoom-map clean docker
+.PHONY: install test test-rosette test-slow fuzz lint demo reproduce readme-results benchmarks vizdoom-map clean docker
 
 $(STAMP): pyproject.toml scripts/install.sh
 	scripts/install.sh $(VENV)
@@ -44,6 +44,12 @@ test-rosette:
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
+
+# Damaged inputs against every command (tests/fuzz_cli.py): each must end with rc 0 and a valid output or
+# one error line, never a traceback, a crash, a hang or more than 2 GB. CASES=2000 by default (~15 min).
+CASES ?= 2000
+fuzz: $(STAMP)
+	$(PY) tests/fuzz_cli.py --cases $(CASES) --workers 2
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
