@@ -1,4 +1,4 @@
-"""Training settings of the `aligned` network side by side: exact specs per program on val and test.
+"""Training settings of the `aligned` network side by side: exact specs per program on val (and test).
 
     plans generate karel /tmp/d5k --num-train 5000 --num-test 200 --num-val 200   # karel-quick's data
     python benchmarks/aligned_variants.py /tmp/d5k /tmp/variants --threads 1 \\
@@ -13,7 +13,8 @@ into OUT/<index>; a finished run is only evaluated again. ViZDoom (docs/neural.m
  Prints one JSON line per variant and split: training seconds, the fraction of
 demonstrations and of programs (all 10 seen demos) whose specs are exactly right. Two variants with
 `--threads 1` can run at once on a 2-core machine (start two processes); this is how the table in
-docs/neural.md was made.
+docs/neural.md was made. The variants are measured on the val split; `--split test --final` measures
+the test split too, once the variant is chosen (test is refused without --final, benchmarks/_split.py).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from _split import add_split_arguments, parse_args  # benchmarks/_split.py, beside this file
 from plans_py.dsl.vocab import vocabulary
 from plans_py.neural.checkpoint import load_checkpoint
 from plans_py.neural.data import Shapes, load_split
@@ -65,14 +67,24 @@ def exactness(dataset: Path, run: Path, split: str, k: int) -> dict[str, float]:
     return {key: round(value, 4) for key, value in result.items()}
 
 
-def main() -> None:
+def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("dataset", type=Path)
     parser.add_argument("out", type=Path)
     parser.add_argument("variants", nargs="+", help="JSON objects of TrainConfig fields")
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--base", default="{}", help="JSON object of TrainConfig fields changed for every variant")
-    args = parser.parse_args()
+    add_split_arguments(parser, what="the exactness figures (test: val and test)")
+    return parse_args(parser, argv)
+
+
+def splits(split: str) -> tuple[str, ...]:
+    """The splits measured: val, and with the final test measurement val beside it."""
+    return ("val",) if split == "val" else ("val", split)
+
+
+def main() -> None:
+    args = parse_arguments()
     base = {**BASE, **json.loads(args.base)}
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -82,7 +94,7 @@ def main() -> None:
         start = time.perf_counter()
         train(args.dataset, run, TrainConfig(**{**base, **changes}))
         seconds = time.perf_counter() - start
-        for split in ("val", "test"):
+        for split in splits(args.split):
             figures = exactness(args.dataset, run, split, base["k"])
             print(json.dumps({"variant": changes, "split": split, "train_s": round(seconds), **figures}), flush=True)
 

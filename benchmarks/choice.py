@@ -2,9 +2,11 @@
 
     python benchmarks/choice.py DATASET OUT [--specs SPECS] [--backend z3|rosette] [--workers 2]
                                 [--variants paper:first,plans-py:first,plans-py:prior] [--k 10]
+                                [--split val | --split test --final]
 
-On DATASET's test split, with ground-truth specs (`plans infer --oracle`, k seen demos) unless --specs
-names a network's, it learns the prior from the train split (`plans prior`), then for every variant
+On DATASET's SPLIT (val by default; test is refused without --final, benchmarks/_split.py), with
+ground-truth specs (`plans infer --oracle`, k seen demos) unless --specs names a network's specs of that
+split, it learns the prior from the train split (`plans prior`), then for every variant
 PROFILE:CHOICE runs `plans solve --filter none` and `plans evaluate`, one after the other in this one
 process tree (so the wall times compare), and prints one markdown table: execution, program and
 sequence accuracy, unsat programs, mean and max longest solver call, solve wall time, and the mean
@@ -22,6 +24,10 @@ import sys
 import time
 from pathlib import Path
 
+from _split import add_split_arguments, check_ids, parse_args  # benchmarks/_split.py, beside this file
+from plans_py.data.dataset import Dataset
+from plans_py.formats.specs import Specs
+
 
 def plans(*args: str) -> float:
     """Run one `plans` command; its wall seconds."""
@@ -30,24 +36,32 @@ def plans(*args: str) -> float:
     return time.perf_counter() - start
 
 
-def main() -> None:
+def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("dataset", type=Path)
     parser.add_argument("out", type=Path)
-    parser.add_argument("--specs", type=Path, help="specs.h5 of a network (default: oracle specs of the test split)")
+    parser.add_argument("--specs", type=Path, help="specs.h5 of a network (default: oracle specs of the split)")
+    add_split_arguments(parser)
     parser.add_argument("--k", type=int, default=10, help="seen demos of the oracle specs")
     parser.add_argument("--backend", default="z3", choices=("z3", "rosette"))
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--timeout", default="30")
     parser.add_argument("--prior-kind", default=None, help="--kind of `plans prior` (default: its own)")
     parser.add_argument("--variants", default="paper:first,plans-py:first,plans-py:prior")
-    args = parser.parse_args()
+    return parse_args(parser, argv)
+
+
+def main() -> None:
+    args = parse_arguments()
     args.out.mkdir(parents=True, exist_ok=True)
     specs = args.specs
     if specs is None:
-        specs = args.out / f"oracle_k{args.k}.h5"
+        specs = args.out / f"oracle_k{args.k}_{args.split}.h5"
         if not specs.exists():
-            plans("infer", str(args.dataset), "--oracle", "--split", "test", "--k", str(args.k), "--out", str(specs))
+            plans("infer", str(args.dataset), "--oracle", "--split", args.split, "--k", str(args.k),
+                  "--out", str(specs))
+    with Dataset(args.dataset) as dataset, Specs(specs) as opened:
+        check_ids(dataset, opened.ids, args.split, specs)
     prior = args.out / "prior.json"
     if not prior.exists():
         kind = ["--kind", args.prior_kind] if args.prior_kind else []
@@ -56,7 +70,7 @@ def main() -> None:
     rows = []
     for variant in args.variants.split(","):
         profile, choose = variant.split(":")
-        name = f"{profile}_{choose}_{args.backend}"
+        name = f"{profile}_{choose}_{args.backend}_{args.split}"
         solutions, results = args.out / f"{name}.jsonl", args.out / f"{name}.results.json"
         done = results.exists()
         wall = None
@@ -66,9 +80,10 @@ def main() -> None:
                 extra += ["--prior", str(prior)]
             wall = plans("solve", str(specs), "--filter", "none", "--backend", args.backend, "--profile", profile,
                          *extra, "--workers", str(args.workers), "--timeout", args.timeout, "--out", str(solutions))
-            plans("evaluate", str(args.dataset), str(solutions), "--split", "test", "--out", str(results))
+            plans("evaluate", str(args.dataset), str(solutions), "--split", args.split, "--out", str(results))
         rows.append((variant, wall, solutions, results))
     print(f"\n`{' '.join(sys.argv)}`\n")
+    print(f"The {args.split} split.\n")
     print("| variant | execution | program | sequence | unsat | mean longest call (s) | max longest call (s) "
           "| solve wall (s) | mean candidates |")
     print("|---|---|---|---|---|---|---|---|---|")

@@ -1,8 +1,11 @@
 """Where program accuracy is lost among execution-correct programs: a breakdown of one evaluated run.
 
     python benchmarks/choice_misses.py DATASET SOLUTIONS RESULTS [--prior prior.json] [--examples 3]
+        [--split val | --split test --final]
 
-SOLUTIONS is a `plans solve` output, RESULTS its `plans evaluate` file. Every program that reproduces
+SOLUTIONS is a `plans solve` output, RESULTS its `plans evaluate` file, both of DATASET's SPLIT (val by
+default: a breakdown read to design the next setting is not read off the test split without --final,
+benchmarks/_split.py; a file of another split is refused). Every program that reproduces
 all its unseen demonstrations but is not program-correct (canonical form, docs/evaluation.md) is put in
 one class:
 
@@ -33,6 +36,7 @@ import sys
 from collections import Counter, defaultdict
 from pathlib import Path
 
+from _split import add_split_arguments, check_ids, check_results_split, parse_args  # benchmarks/_split.py
 from plans_py.data.dataset import Dataset
 from plans_py.dsl.ast import If, IfElse, Program, Repeat, While
 from plans_py.dsl.canonical import program_equal
@@ -75,7 +79,7 @@ def score(program: Program, prior: ProgramPrior, posterior: bool, seen: int, voc
     return prior.log_prob(program) + fit
 
 
-def main() -> None:
+def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("dataset", type=Path)
     parser.add_argument("solutions", type=Path)
@@ -84,9 +88,16 @@ def main() -> None:
     parser.add_argument("--posterior", action="store_true",
                         help="with --prior: compare `--choose posterior` scores (prior and likelihood) instead")
     parser.add_argument("--examples", type=int, default=3)
-    args = parser.parse_args()
+    add_split_arguments(parser, what="SOLUTIONS and RESULTS")
+    args = parse_args(parser, argv)
     if args.posterior and args.prior is None:
         parser.error("--posterior needs --prior")
+    return args
+
+
+def main() -> None:
+    args = parse_arguments()
+    check_results_split(args.results, args.split)
     prior = None if args.prior is None else ProgramPrior.load(args.prior)
     rows = {row["id"]: row for row in json.loads(args.results.read_text())["programs"]}
     programs, kept = {}, {}
@@ -100,6 +111,7 @@ def main() -> None:
     prior_prefers_truth: Counter[str] = Counter()
     total = len(rows)
     with Dataset(args.dataset) as dataset:
+        check_ids(dataset, rows, args.split, args.results)
         vocab = dataset.vocab
         for program_id, row in rows.items():
             if not row["execution"] or row["program"]:

@@ -1,10 +1,11 @@
 """Compare program-choice settings on candidates enumerated once (plans-py profile, ground-truth specs).
 
-    python benchmarks/choice_sweep.py DATASET SPECS --prior PRIOR.json [--split val] [--first N]
-        [--settings "prior;posterior@1;posterior@0.5;bayes@1"] [--workers 2]
+    python benchmarks/choice_sweep.py DATASET SPECS --prior PRIOR.json [--split val | --split test --final]
+        [--first N] [--settings "prior;posterior@1;posterior@0.5;bayes@1"] [--workers 2]
 
 SPECS holds ground-truth specs of DATASET's SPLIT (`plans infer DATASET --oracle --split val --k 10
---out SPECS`); the validation split is the default, so that a setting is not chosen on the test split.
+--out SPECS`); the validation split is the default, so that a setting is not chosen on the test split
+(`--split test` is refused without `--final`, benchmarks/_split.py).
 Each program is solved once, with the Z3 backend, the plans-py profile and filter none, and the
 candidates the search hands to `choose` (plans_py.synth.search) are kept. Every SETTING, `MODE`,
 `MODE@WEIGHT` (WEIGHT: the likelihood weight, the profile's `likelihood_weight` or
@@ -31,6 +32,7 @@ import multiprocessing
 import sys
 from pathlib import Path
 
+from _split import add_split_arguments, parse_args  # benchmarks/_split.py, beside this file
 from plans_py.data.dataset import Dataset
 from plans_py.dsl.syntax import to_string
 from plans_py.evaluate.metrics import SemanticOptions, evaluate_solution
@@ -157,17 +159,21 @@ def _judge(program_id: str, settings: list[Setting]) -> list[tuple[bool, bool, b
     return out
 
 
-def main() -> None:
+def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("dataset", type=Path)
     parser.add_argument("specs", type=Path, help="oracle specs of the split (plans infer --oracle --split SPLIT)")
     parser.add_argument("--prior", type=Path, required=True, help="prior.json of `plans prior` (train split)")
-    parser.add_argument("--split", default="val", choices=("val", "test"))
+    add_split_arguments(parser)
     parser.add_argument("--first", type=int, default=None, help="only the first N programs of the split")
     parser.add_argument("--settings", default="prior;posterior@1;posterior@0.5;bayes@1")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--timeout", type=float, default=30.0)
-    args = parser.parse_args()
+    return parse_args(parser, argv)
+
+
+def main() -> None:
+    args = parse_arguments()
     settings = parse_settings(args.settings)
     with Dataset(args.dataset) as dataset, Specs(args.specs) as specs:
         split = set(dataset.split(args.split))

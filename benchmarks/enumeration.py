@@ -1,15 +1,16 @@
 """How the plans-py profile's candidate enumeration settings change program choice, side by side.
 
-    python benchmarks/enumeration.py DATASET OUT --prior PRIOR.json [--split val] [--first 1000]
-        [--choose posterior,prior] [--workers 2]
+    python benchmarks/enumeration.py DATASET OUT --prior PRIOR.json [--split val | --split test --final]
+        [--first 1000] [--choose posterior,prior] [--workers 2]
         [--variants "before=widest_candidates=0;widest8=widest_candidates=8"]
 
 On the first N programs of DATASET's SPLIT (the validation split by default, so that settings are not
-chosen on the test split), with ground-truth specs (`plans infer --oracle`, k = 10), every variant
-NAME=FIELD=VALUE,... replaces those fields of the `plans-py` profile (plans_py.synth.sketches.Profile:
-candidates, extra_cost, extra_candidates, widest_candidates, likelihood_weight,
-bayes_likelihood_weight), solves with the Z3 backend for every --choose, and is evaluated
-(`plans evaluate`, canonical program accuracy, no semantic check). Prints one markdown table:
+chosen on the test split; `--split test` is refused without `--final`, benchmarks/_split.py), with
+ground-truth specs (`plans infer --oracle`, k = 10), every variant NAME=FIELD=VALUE,... replaces those
+fields of the `plans-py` profile (plans_py.synth.sketches.Profile: candidates, extra_cost,
+extra_candidates, widest_candidates, likelihood_weight, bayes_likelihood_weight), solves with the Z3
+backend for every --choose, and is evaluated (`plans evaluate`, canonical program accuracy, no
+semantic check). Prints one markdown table:
 execution, program and sequence accuracy, mean candidates, mean solver seconds per program and the
 solve wall time, all measured in this one run. Everything lands in OUT and a finished (variant,
 choice) is read back rather than solved again (its wall time is then "-").
@@ -26,6 +27,7 @@ import sys
 import time
 from pathlib import Path
 
+from _split import add_split_arguments, parse_args  # benchmarks/_split.py, beside this file
 from plans_py.formats.specs import Specs
 from plans_py.synth import sketches
 from plans_py.synth.filtering import FilterConfig
@@ -56,18 +58,22 @@ def plans(*args: str) -> None:
     subprocess.run([sys.executable, "-m", "plans_py", *args], check=True)
 
 
-def main() -> None:
+def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("dataset", type=Path)
     parser.add_argument("out", type=Path)
     parser.add_argument("--prior", type=Path, required=True, help="prior.json of `plans prior` (train split)")
-    parser.add_argument("--split", default="val", choices=("train", "val", "test"))
+    add_split_arguments(parser, ("train", "val", "test"))
     parser.add_argument("--first", type=int, default=1000)
     parser.add_argument("--choose", default="posterior,prior")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--timeout", type=float, default=30.0)
     parser.add_argument("--variants", default="before=widest_candidates=0;widest8=widest_candidates=8")
-    args = parser.parse_args()
+    return parse_args(parser, argv)
+
+
+def main() -> None:
+    args = parse_arguments()
     variants = parse_variants(args.variants)
     args.out.mkdir(parents=True, exist_ok=True)
     specs = args.out / f"oracle_k10_{args.split}.h5"

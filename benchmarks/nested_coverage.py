@@ -1,8 +1,11 @@
 """How many ground-truth programs each ladder can express and solves: profile `paper` (the paper's ladder)
 against profile `plans-py` (the paper's ladder, then the nested ladder, plans_py.synth.sketches).
 
-    PYTHONPATH=src python benchmarks/nested_coverage.py DATASET [--split test] [--shapes 25]
+    PYTHONPATH=src python benchmarks/nested_coverage.py DATASET [--split val | --split test --final] [--shapes 25]
         [--solve z3|rosette] [--k 10] [--n N] [--timeout 60] [--noise P --filter none|static|dynamic]
+
+SPLIT is val by default: a ladder is designed on val (test is refused without --final,
+benchmarks/_split.py; train is allowed).
 
 Coverage (syntactic, `in_search_space`): for each ground-truth program of the split, whether it lies in
 the paper ladder, else in which sketch of `nested_ladder(env)`, else in neither; then the shapes of the
@@ -31,6 +34,7 @@ import time
 from collections import Counter, defaultdict
 from pathlib import Path
 
+from _split import add_split_arguments, parse_args  # benchmarks/_split.py, beside this file
 from plans_py.data.dataset import Dataset
 from plans_py.dsl.ast import Action, If, IfElse, Not, Program, Repeat, Stmt, While
 from plans_py.dsl.semantics import consistent
@@ -199,10 +203,10 @@ def solve(args, dataset: Dataset) -> None:
     print(f"  not solved by plans-py ({len(unsolved)}): {' '.join(unsolved)}")
 
 
-def main() -> None:
+def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("dataset", type=Path)
-    parser.add_argument("--split", default="test")
+    add_split_arguments(parser, ("train", "val", "test"))
     parser.add_argument("--shapes", type=int, default=25, help="how many shapes in neither ladder to list")
     parser.add_argument("--solve", choices=("z3", "rosette"), help="also solve oracle specs")
     parser.add_argument("--k", type=int, default=10)
@@ -210,7 +214,11 @@ def main() -> None:
     parser.add_argument("--timeout", type=float, default=60.0)
     parser.add_argument("--noise", type=float, default=0.0, help="corrupt the oracle specs (plans infer --noise)")
     parser.add_argument("--filter", choices=("none", "static", "dynamic"), default="none")
-    args = parser.parse_args()
+    return parse_args(parser, argv)
+
+
+def main() -> None:
+    args = parse_arguments()
     with Dataset(args.dataset) as dataset:
         vocab = vocabulary(dataset.env)
         programs = {i: parse(dataset.program_tokens(i), vocab) for i in dataset.split(args.split)}

@@ -1,8 +1,11 @@
 """Compare the kinds of program prior on one dataset: training time, held-out log-likelihood, choice accuracy.
 
-    python benchmarks/prior.py DATASET_DIR [--orders 4] [--repeats 3] [--scale-to 25000] [--split test]
+    python benchmarks/prior.py DATASET_DIR [--orders 4] [--repeats 3] [--scale-to 25000]
+        [--split val | --split test --final]
 
-Every model is fitted on the TRAIN split (as `plans prior` does) and judged on the TEST split (or --split):
+Every model is fitted on the TRAIN split (as `plans prior` does) and judged on the held-out --split, val
+by default (test is refused without --final, benchmarks/_split.py; "test programs" below are its
+programs):
 
 * fit time: the median of --repeats fits on the train programs, and one fit on the train programs repeated
   up to --scale-to programs (the size `plans prior` must train in under a minute);
@@ -26,6 +29,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 
+from _split import add_split_arguments, parse_args  # benchmarks/_split.py, beside this file
 from plans_py.data.dataset import Dataset
 from plans_py.dsl.ast import Action, Block, Cond, If, IfElse, Not, Percept, Program, Repeat, Stmt, While, negate
 from plans_py.dsl.syntax import to_string, to_tokens
@@ -110,14 +114,18 @@ def choice_accuracy(score: Callable[[Program], float], sets: list[list[Program]]
     return statistics.fmean(choice_score([score(p) for p in candidates]) for candidates in sets)
 
 
-def main() -> None:
+def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("dataset_dir")
     parser.add_argument("--orders", type=int, nargs="+", default=[4], help="n-gram orders to measure")
     parser.add_argument("--repeats", type=int, default=3, help="fits per model for the median fit time")
     parser.add_argument("--scale-to", type=int, default=25000, help="programs of the scaled fit (train repeated)")
-    parser.add_argument("--split", choices=["test", "val"], default="test", help="the held-out split")
-    args = parser.parse_args()
+    add_split_arguments(parser, what="the held-out programs")
+    return parse_args(parser, argv)
+
+
+def main() -> None:
+    args = parse_arguments()
     print("command: python " + " ".join(sys.argv))
     with Dataset(args.dataset_dir) as dataset:
         vocab = dataset.vocab

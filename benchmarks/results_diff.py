@@ -1,8 +1,11 @@
 """Which programs two evaluations of the same test programs disagree on (e.g. `--choose prior` vs `vote`).
 
     python benchmarks/results_diff.py BEFORE.json AFTER.json [--solutions BEFORE.jsonl AFTER.jsonl]
+        [--split val | --split test --final]
 
-BEFORE and AFTER are `plans evaluate` files over the same program ids. For execution, program and
+BEFORE and AFTER are `plans evaluate` files over the same program ids, of SPLIT (val by default: two
+settings are not compared on the test split without --final, benchmarks/_split.py; files that record
+another split are refused). For execution, program and
 sequence accuracy it counts the programs right in AFTER only (fixed) and in BEFORE only (broken); with
 --solutions (the `plans solve` files they evaluate), also how many programs got another program text.
 This is where docs/synthesizer.md's "fixing N, breaking M" figures come from. Prints markdown; changes
@@ -14,6 +17,8 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+
+from _split import add_split_arguments, check_results_split, parse_args  # benchmarks/_split.py, beside this file
 
 METRICS = ("execution", "program", "sequence")
 
@@ -27,12 +32,19 @@ def by_id(path: Path, key: str) -> dict[str, dict]:
     return {record["id"]: record for record in records}
 
 
-def main() -> None:
+def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("before", type=Path)
     parser.add_argument("after", type=Path)
     parser.add_argument("--solutions", type=Path, nargs=2, metavar=("BEFORE", "AFTER"))
-    args = parser.parse_args()
+    add_split_arguments(parser, what="BEFORE and AFTER")
+    return parse_args(parser, argv)
+
+
+def main() -> None:
+    args = parse_arguments()
+    for path in (args.before, args.after):
+        check_results_split(path, args.split)
 
     before, after = by_id(args.before, "programs"), by_id(args.after, "programs")
     if set(before) != set(after):

@@ -27,7 +27,8 @@ Per setup: mean and max over programs of the longest solver call, mean total sol
 program, wall seconds, statuses; then how many programs each pair of Rosette setups answers with
 another program, and how many of those are program-correct in each (with the dataset's ground truth,
 the evaluator's canonical equality, `program_equal`). With no --specs, the ground-truth specs (k = 10) of
-the test split are written first. Run it alone on the machine: the figures are times.
+--split are written first: val by default (test is refused without --final, benchmarks/_split.py), and a
+--specs file of another split is refused. Run it alone on the machine: the figures are times.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from _split import add_split_arguments, check_ids, parse_args  # benchmarks/_split.py, beside this file
 from plans_py.data.dataset import Dataset
 from plans_py.dsl.canonical import program_equal
 from plans_py.dsl.syntax import parse
@@ -141,10 +143,11 @@ SETUPS = {
 DEFAULT_SETUPS = "rosette-unpruned,rosette,z3-unpruned,z3"
 
 
-def main() -> None:
+def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("dataset", type=Path, help="dataset directory (ground truth; oracle specs without --specs)")
-    parser.add_argument("--specs", type=Path, help="specs.h5 (default: oracle specs of the test split, k = 10)")
+    parser.add_argument("--specs", type=Path, help="specs.h5 (default: oracle specs of --split, k = 10)")
+    add_split_arguments(parser, ("train", "val", "test"))
     parser.add_argument("--n", type=int, default=200, help="programs (the first n of the specs)")
     parser.add_argument("--profile", default="plans-py")
     parser.add_argument("--choose", default="first")
@@ -154,7 +157,11 @@ def main() -> None:
     parser.add_argument("--setups", default=DEFAULT_SETUPS, help=f"comma-separated, of {', '.join(SETUPS)}")
     parser.add_argument("--worker-rev", help="also run `rosette` with the worker.rkt of this git revision, first "
                         "(unless --setups names rosette@REV or rosette-two-queries@REV, the same with two queries)")
-    args = parser.parse_args()
+    return parse_args(parser, argv)
+
+
+def main() -> None:
+    args = parse_arguments()
     if args.worker_rev:
         rev = args.worker_rev
         SETUPS[f"rosette@{rev}"] = (lambda: rosette_at(rev), True)
@@ -163,8 +170,9 @@ def main() -> None:
             args.setups = f"rosette@{rev},{args.setups}"
     if args.specs is None:
         args.specs = Path(tempfile.mkdtemp()) / "oracle.h5"
-        oracle_specs(args.dataset, args.specs)
-    with Specs(args.specs) as specs:
+        oracle_specs(args.dataset, args.specs, split=args.split)
+    with Specs(args.specs) as specs, Dataset(args.dataset) as dataset:
+        check_ids(dataset, specs.ids, args.split, args.specs)
         env = specs.env
         program_specs = [specs[i] for i in specs.ids[: args.n]]
     vocab = vocabulary(env)

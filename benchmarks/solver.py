@@ -2,7 +2,8 @@
 
     python benchmarks/solver.py --dataset /tmp/synth-ds [--specs specs.h5] [--n 500] [--profile paper]
 
-With --dataset and no --specs, ground-truth specs (k = 10) of the test split are written first.
+With --dataset and no --specs, ground-truth specs (k = 10) of --split are written first: val by default
+(test is refused without --final, benchmarks/_split.py), and a --specs file of another split is refused.
 Per backend it prints the mean and max over programs of the longest solver call (the paper's figure:
 12.43 s Karel, 2.28 s ViZDoom), the mean total solver time per program and the wall time; then how
 often the backends agree on the status and the ladder step; with --dataset also how many programs
@@ -19,6 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from _split import add_split_arguments, check_ids, parse_args  # benchmarks/_split.py, beside this file
 from plans_py.data.dataset import Dataset
 from plans_py.dsl.semantics import consistent
 from plans_py.dsl.syntax import parse
@@ -47,7 +49,7 @@ def timing_table(results: dict[str, list[dict]], walls: dict[str, float]) -> lis
     return lines
 
 
-def main() -> None:
+def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--dataset", type=Path, help="dataset directory (for oracle specs and ground truth)")
     parser.add_argument("--specs", type=Path, help="specs.h5 (default: oracle specs of --dataset)")
@@ -57,13 +59,24 @@ def main() -> None:
     parser.add_argument("--filter", default="none")
     parser.add_argument("--timeout", type=float, default=60.0)
     parser.add_argument("--backends", default="rosette,z3")
-    args = parser.parse_args()
+    add_split_arguments(parser, ("train", "val", "test"))
+    args = parse_args(parser, argv)
+    if args.specs is None and args.dataset is None:
+        parser.error("give --specs or --dataset")
+    return args
+
+
+def main() -> None:
+    args = parse_arguments()
     if args.specs is None:
-        if args.dataset is None:
-            parser.error("give --specs or --dataset")
         args.specs = Path(tempfile.mkdtemp()) / "oracle.h5"
-        oracle_specs(args.dataset, args.specs, k=args.k)
+        oracle_specs(args.dataset, args.specs, split=args.split, k=args.k)
     with Specs(args.specs) as specs:
+        if args.dataset is not None:
+            with Dataset(args.dataset) as dataset:
+                check_ids(dataset, specs.ids, args.split, args.specs)
+        elif specs.provenance.get("split") not in (None, args.split):
+            raise SystemExit(f"{args.specs}: specs of the {specs.provenance['split']} split, not {args.split}")
         env = specs.env
         ids = specs.ids[: args.n]
         program_specs = [specs[i] for i in ids]

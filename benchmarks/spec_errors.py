@@ -1,11 +1,13 @@
 """What kind of errors a specs file holds, and which of them the solver minded.
 
-    python benchmarks/spec_errors.py DATASET SPECS [RESULTS]
+    python benchmarks/spec_errors.py DATASET SPECS [RESULTS] [--split val | --split test --final]
 
-SPECS is a `plans infer` output of DATASET's split, RESULTS (optional) a `plans evaluate` file of a
-solve of SPECS. Counts the seen demonstrations with a wrong action, those with every action right but
-some perception wrong, and those that static filtering drops (an action under its action threshold or
-a perception token under its perception threshold, plans_py.synth.filtering). With RESULTS, also the
+SPECS is a `plans infer` output of DATASET's SPLIT, RESULTS (optional) a `plans evaluate` file of a
+solve of SPECS (val by default: errors read to design the next setting are not read off the test split
+without --final, benchmarks/_split.py; a file of another split is refused). Counts the seen
+demonstrations with a wrong action, those with every action right but some perception wrong, and those
+that static filtering drops (an action under its action threshold or a perception token under its
+perception threshold, plans_py.synth.filtering). With RESULTS, also the
 execution-correct programs and how many of them had every seen demonstration exactly right: the rest
 were solved through wrong perceptions that the program never reads. Prints markdown; changes nothing.
 This is where docs/reproduce.md's explanation of the Karel spec-quality sweep comes from.
@@ -17,24 +19,32 @@ import argparse
 import json
 from pathlib import Path
 
+from _split import add_split_arguments, check_ids, check_results_split, parse_args  # benchmarks/_split.py
 from plans_py.data.dataset import Dataset
 from plans_py.formats.specs import Specs
 from plans_py.synth.filtering import ACTION_THRESHOLD, PERCEPTION_THRESHOLD
 
 
-def main() -> None:
+def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("dataset", type=Path)
     parser.add_argument("specs", type=Path)
     parser.add_argument("results", type=Path, nargs="?")
-    args = parser.parse_args()
+    add_split_arguments(parser, what="SPECS (and RESULTS)")
+    return parse_args(parser, argv)
+
+
+def main() -> None:
+    args = parse_arguments()
 
     correct = None
     if args.results is not None:
+        check_results_split(args.results, args.split)
         correct = {p["id"] for p in json.loads(args.results.read_text())["programs"] if p["execution"]}
     demos = wrong_action = wrong_perception_only = static_drops = 0
     solved = solved_all_exact = 0
     with Dataset(args.dataset) as dataset, Specs(args.specs) as specs:
+        check_ids(dataset, specs.ids, args.split, args.specs)
         for spec in specs:
             record = dataset.record(spec.id, with_states=False)
             all_exact = True

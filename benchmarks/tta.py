@@ -1,10 +1,12 @@
 """Test-time augmentation side by side: one trained ViZDoom network's specs read once and read twice
 (as recorded and mirrored, `plans infer --tta mirror`), and what each filter makes of them.
 
-    python benchmarks/tta.py DATASET RUN OUT [--k 25] [--split test] [--filters none,static,dynamic]
+    python benchmarks/tta.py DATASET RUN OUT [--k 25] [--split val | --split test --final]
+                             [--filters none,static,dynamic]
                              [--backend rosette|z3] [--workers 2] [--timeout 30] [--no-solve]
 
-RUN is a `plans train` directory (aligned or paired). Both inferences run one after the other in this
+RUN is a `plans train` directory (aligned or paired). SPLIT is val by default (test is refused without
+--final, benchmarks/_split.py). Both inferences run one after the other in this
 process tree, so their times compare; then, unless --no-solve, each specs file is solved with every
 filter (`plans solve --profile paper`) and evaluated. Prints one markdown table: demos and programs
 exactly right, the action and perception token accuracy (from the calibration counts, against the
@@ -22,6 +24,8 @@ import sys
 import time
 from pathlib import Path
 
+from _split import add_split_arguments, parse_args  # benchmarks/_split.py, beside this file
+
 
 def plans(*args: str) -> float:
     """Run one `plans` command; its wall seconds."""
@@ -36,31 +40,35 @@ def token_accuracy(calibration: dict, kind: str) -> float:
     return right / tokens if tokens else float("nan")
 
 
-def main() -> None:
+def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("dataset", type=Path)
     parser.add_argument("run", type=Path)
     parser.add_argument("out", type=Path)
     parser.add_argument("--k", type=int, default=25)
-    parser.add_argument("--split", default="test")
+    add_split_arguments(parser)
     parser.add_argument("--filters", default="none,static,dynamic")
     parser.add_argument("--backend", default=None, choices=("rosette", "z3"), help="default: plans solve's own")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--timeout", default="30")
     parser.add_argument("--no-solve", action="store_true")
-    args = parser.parse_args()
+    return parse_args(parser, argv)
+
+
+def main() -> None:
+    args = parse_arguments()
     args.out.mkdir(parents=True, exist_ok=True)
     filters = args.filters.split(",")
     rows = []
     for mode in ("none", "mirror"):
-        specs = args.out / f"specs_tta_{mode}.h5"
+        specs = args.out / f"specs_tta_{mode}_{args.split}.h5"
         if not specs.exists():
             plans("infer", str(args.dataset), str(args.run), "--split", args.split, "--k", str(args.k),
                   "--tta", mode, "--out", str(specs))
         summary = json.loads(Path(f"{specs}.summary.json").read_text())
         accuracy = {}
         for filter_mode in [] if args.no_solve else filters:
-            stem = args.out / f"tta_{mode}_{filter_mode}"
+            stem = args.out / f"tta_{mode}_{filter_mode}_{args.split}"
             solutions, results = stem.with_suffix(".jsonl"), stem.with_suffix(".json")
             if not results.exists():
                 backend = [] if args.backend is None else ["--backend", args.backend]

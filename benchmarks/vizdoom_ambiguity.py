@@ -1,6 +1,6 @@
 """How many ViZDoom actions the frames cannot show: transitions whose two frames are the same picture.
 
-    python benchmarks/vizdoom_ambiguity.py DATASET [--split test] [--k 25] [--specs SPECS]
+    python benchmarks/vizdoom_ambiguity.py DATASET [--split val | --split test --final] [--k 25] [--specs SPECS]
 
 A network reads action t off frames t and t + 1. Where the two are pixel-identical (a step into a wall,
 a weapon selected that was already selected, a turn blocked by nothing visible), the pictures say
@@ -15,7 +15,8 @@ SPLIT, with that most common action taken from the train split:
 * with --specs (a `plans infer` output of SPLIT), the network's wrong actions split into those on
   identical pairs and the rest.
 
-Prints markdown; reads only.
+SPLIT is val by default (test is refused without --final, benchmarks/_split.py; train is allowed); a
+--specs file of another split is refused. Prints markdown; reads only.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from _split import add_split_arguments, check_ids, parse_args  # benchmarks/_split.py, beside this file
 from plans_py.data.dataset import Dataset
 from plans_py.formats.specs import Specs
 
@@ -36,13 +38,17 @@ def identical_pairs(states: np.ndarray, length: int) -> list[bool]:
     return [bool(np.array_equal(frames[t], frames[t + 1])) for t in range(length - 1)]
 
 
-def main() -> None:
+def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("dataset", type=Path)
-    parser.add_argument("--split", default="test")
+    add_split_arguments(parser, ("train", "val", "test"))
     parser.add_argument("--k", type=int, default=None, help="seen demos per program (default: all)")
     parser.add_argument("--specs", type=Path, help="a network's specs of SPLIT, to split its action errors")
-    args = parser.parse_args()
+    return parse_args(parser, argv)
+
+
+def main() -> None:
+    args = parse_arguments()
 
     with Dataset(args.dataset) as dataset:
         names = dataset.vocab.actions
@@ -58,6 +64,7 @@ def main() -> None:
         predicted: dict[tuple[str, int], tuple[int, ...]] = {}
         if args.specs is not None:
             with Specs(args.specs) as specs:
+                check_ids(dataset, specs.ids, args.split, args.specs)
                 predicted = {(spec.id, demo.demo_index): demo.actions for spec in specs for demo in spec.demos}
 
         transitions: Counter[int] = Counter()

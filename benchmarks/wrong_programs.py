@@ -1,9 +1,12 @@
 """Why a filtered run returned wrong programs: what the dropped seen demonstrations say about each.
 
     python benchmarks/wrong_programs.py DATASET SPECS SOLUTIONS RESULTS [--examples 3]
+        [--split val | --split test --final]
 
 SPECS is the `plans infer` output that SOLUTIONS (a `plans solve` output) was solved from, RESULTS its
-`plans evaluate` file. For every program whose outcome is `wrong_program` (it fits the kept
+`plans evaluate` file, all of DATASET's SPLIT (val by default: failures read to design the next setting
+are not read off the test split without --final, benchmarks/_split.py; a file of another split is
+refused). For every program whose outcome is `wrong_program` (it fits the kept
 demonstrations, not the unseen ones) it counts:
 
 * how many of the kept demonstrations' specs are not the ground truth's (a wrong demo kept);
@@ -24,6 +27,7 @@ import argparse
 import json
 from pathlib import Path
 
+from _split import add_split_arguments, check_ids, check_results_split, parse_args  # benchmarks/_split.py
 from plans_py.data.dataset import Dataset
 from plans_py.dsl.ast import If, IfElse, Program, Repeat, While
 from plans_py.dsl.semantics import consistent
@@ -61,19 +65,27 @@ def exact(demo: DemoSpec, record) -> bool:
             and demo.perception_lists() == record.seen.demo_perceptions(i))
 
 
-def main() -> None:
+def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("dataset", type=Path)
     parser.add_argument("specs", type=Path)
     parser.add_argument("solutions", type=Path)
     parser.add_argument("results", type=Path)
     parser.add_argument("--examples", type=int, default=3)
-    args = parser.parse_args()
+    add_split_arguments(parser, what="SPECS, SOLUTIONS and RESULTS")
+    return parse_args(parser, argv)
+
+
+def main() -> None:
+    args = parse_arguments()
+    check_results_split(args.results, args.split)
 
     outcomes = {p["id"]: p["outcome"] for p in json.loads(args.results.read_text())["programs"]}
     lines = [json.loads(line) for line in args.solutions.read_text().splitlines()]
     rows = []
     with Dataset(args.dataset) as dataset, Specs(args.specs) as specs:
+        check_ids(dataset, specs.ids, args.split, args.specs)
+        check_ids(dataset, outcomes, args.split, args.results)
         vocab = dataset.vocab
         for line in lines:
             if outcomes.get(line["id"]) != "wrong_program":
