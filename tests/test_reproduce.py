@@ -15,12 +15,15 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import click
+import numpy as np
 import pytest
 
 import plans_py.reproduce.stages
 from plans_py.data.dataset import Dataset
 from plans_py.dsl import KAREL, parse
 from plans_py.dsl.semantics import consistent
+from plans_py.envs.karel import rollout_tensors
+from plans_py.formats.specs import DemoSpec, ProgramSpec
 
 TINY = """
 [experiment]
@@ -124,11 +127,11 @@ def test_interrupted_run_resumes_to_the_same_results(config, tmp_path, capsys, m
     results = json.loads((whole / "results.json").read_text())
     oracle = next(c for c in results["cells"] if c["source"] == "oracle")
     execution = oracle["mean_percent"]["execution"]
-    # The accuracy is the share of execution-correct programs among the 6, and ground-truth specs are the
-    # ceiling: some are solved, and no network cell does better.
+    # The accuracy is the share of execution-correct programs among the 6, and some are solved. The oracle's
+    # cell bounds no filtered network cell (test_a_network_cell_may_beat_the_oracle_because_filtering_drops_demos);
+    # what holds is test_exact_specs_solve_as_the_oracle_with_filter_none_whatever_their_confidence.
     assert sum(oracle["counts"].values()) == 6
     assert execution == pytest.approx(100 * oracle["counts"].get("correct", 0) / 6) and execution > 0
-    assert all(c["mean_percent"]["execution"] <= execution for c in results["cells"])
     # Every unsat network program records the demos the solver was shown (all 10 with `none`).
     assert all(n == 10 for n in results["kept_demos"]["none"].get("unsat", []))
     # Each cell's accuracy is its solutions' execution accuracy, recomputed here from the dataset alone.
@@ -142,6 +145,70 @@ def test_interrupted_run_resumes_to_the_same_results(config, tmp_path, capsys, m
     second = reproduce(config, resumed, capsys=capsys, monkeypatch=monkeypatch)
     assert "generate: done already" in second and "train seed 0: done already" in second
     assert json.loads((resumed / "results.json").read_text()) == results
+
+
+def exact_specs(program, confidence=lambda shape: np.ones(shape)) -> ProgramSpec:
+    """The ground truth of a generated program's seen demos as specs, with `confidence(shape)` per token."""
+    demos = []
+    for j, demo in enumerate(program.seen):
+        perceptions = rollout_tensors(demo.initial, demo.actions)[1].astype(bool)
+        demos.append(DemoSpec(j, tuple(demo.actions), confidence(len(demo.actions)), perceptions,
+                              confidence(perceptions.shape)))
+    return ProgramSpec(f"p{program.index}", tuple(demos))
+
+
+def executes(line: dict, unseen) -> bool:
+    """Does a solution line's program reproduce every unseen demo (execution accuracy's test)?"""
+    if line["status"] != "solved":
+        return False
+    program = parse(line["program"], KAREL)
+    return all(consistent(program, KAREL, list(demo.actions),
+                          rollout_tensors(demo.initial, demo.actions)[1].astype(bool).tolist()) for demo in unseen)
+
+
+def paper_solve(spec: ProgramSpec, filter_mode: str) -> dict:
+    from plans_py.synth.filtering import FilterConfig
+    from plans_py.synth.search import SearchConfig, solve_program
+    from plans_py.synth.sketches import PROFILES
+    from plans_py.synth.z3_backend import Z3Backend
+
+    config = SearchConfig("karel", KAREL, PROFILES["paper"], FilterConfig(filter_mode), 60.0)
+    line = solve_program(spec, Z3Backend(), config)
+    return {key: value for key, value in line.items() if key not in ("longest_call_s", "total_solver_s")}
+
+
+def test_exact_specs_solve_as_the_oracle_with_filter_none_whatever_their_confidence(stream_prefix):
+    """What the oracle's cell does guarantee: `none` reads no confidence, so a network whose tokens are all
+    right gets, program by program, the oracle's solution at filter `none`, however unsure it was."""
+    rng = np.random.default_rng(0)
+    solved = 0
+    for program in stream_prefix(8):
+        unsure = exact_specs(program, lambda shape: rng.uniform(0.3, 1.0, shape))
+        line = paper_solve(exact_specs(program), "none")
+        assert paper_solve(unsure, "none") == line
+        solved += line["status"] == "solved"
+    assert solved
+
+
+def test_a_network_cell_may_beat_the_oracle_because_filtering_drops_demos():
+    """The oracle's cell is exact specs at filter `none`: where no sketch of the ladder fits all the seen
+    demos, it is unsat. Dynamic filtering, given the same exact tokens, goes on with fewer demos, and the
+    program that fits those can reproduce every unseen demo: a program the oracle's cell counts wrong and a
+    filtered network cell right (karel-quick, docs/results: oracle 97.5 %, 4 unsat; dynamic 98.5 %)."""
+    from plans_py.data.defaults import KarelDatasetConfig
+    from plans_py.data.karel_generator import GeneratedProgram, GeneratorStreams, demos_for
+    from plans_py.data.numpy_draws import WordStream
+
+    # A REPEAT holding an IF is outside the paper ladder; these demos (seeds 7, 15) rule out every program
+    # of the ladder, while the first 4 are fitted by one that also does what the 5 unseen demos do.
+    code = "DEF run m( REPEAT R=3 r( IF c( markersPresent c) i( pickMarker i) move turnLeft r) m)"
+    streams = GeneratorStreams(*(WordStream(np.random.RandomState([7, 15, s])) for s in range(3)))
+    seen, unseen = demos_for(code, streams, KarelDatasetConfig())
+    spec = exact_specs(GeneratedProgram(0, code, tuple(seen), tuple(unseen)))
+    oracle, filtered = paper_solve(spec, "none"), paper_solve(spec, "dynamic")
+    assert oracle["status"] == "unsat"
+    assert filtered["status"] == "solved" and len(filtered["kept_demos"]) < len(seen)
+    assert executes(filtered, unseen)
 
 
 def plans_reproduce(config, out, *extra) -> str:
