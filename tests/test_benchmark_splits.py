@@ -93,7 +93,6 @@ def test_the_refusal_comes_before_any_work_on_the_command_line(tmp_path):
 def test_files_of_another_split_are_refused(tiny_dataset, tmp_path):
     """A specs, solutions or results file made from the test split is not read as the val split's."""
     from _split import check_ids, check_results_split
-
     from plans_py.data.dataset import Dataset
 
     with Dataset(tiny_dataset) as dataset:
