@@ -35,7 +35,7 @@ def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, spli
 
     \b
       plans infer DATASET_DIR RUN_DIR --out specs.h5      the trained network in RUN_DIR
-      plans infer DATASET_DIR --oracle --out specs.h5     ground truth (the solver's upper bound)
+      plans infer DATASET_DIR --oracle --out specs.h5     ground truth (every token exact, confidence 1)
       plans infer DATASET_DIR --oracle --noise 0.02 --seed 1 --out noisy.h5
     """
     if oracle == (run_dir is not None):

@@ -96,7 +96,9 @@ def solve_runs(config: ExperimentConfig) -> list[SolveRun]:
         variant = {"profile": profile, "choose": choose, "main": index == 0}
         for k in config.infer_k:
             if config.oracle:
-                # Ground-truth specs are all certain: every filter keeps every demo, so `none` is the ceiling.
+                # Ground-truth specs are solved with every demo (`none`): all their confidences are 1. This is
+                # not a ceiling: a filter that drops demos can make an unsat program solvable, so a network
+                # cell may beat it (tests/test_reproduce.py).
                 runs.append(SolveRun(f"oracle_k{k}", "oracle", None, k, "none", **variant))
             for seed in config.seeds:
                 for filter_mode in config.filters:

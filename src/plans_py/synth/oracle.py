@@ -1,6 +1,7 @@
 """Specifications from ground truth (`plans infer --oracle`), optionally corrupted with noise.
 
-The oracle gives the solver's upper bound: every token is the dataset's own, with confidence 1.
+The oracle gives exact specifications: every token is the dataset's own, with confidence 1 (the pipeline
+without perception errors; not a strict ceiling, since a filter that drops demos can help a network).
 With `noise = P > 0` each action and each perception token is corrupted with probability P
 (an action becomes another action, a perception bit flips), and confidences mimic a network that
 knows when it is unsure: corrupted tokens get a low confidence, clean tokens a high one. That lets the
