@@ -70,7 +70,8 @@ reproduce: $(STAMP)
 	set -e; for name in $(REPRODUCE_CONFIGS); do \
 	  $(VENV)/bin/plans reproduce --config configs/$$name.toml --out runs/$$name; done
 
-# README's results section from finished runs' reports (never typed by hand). The karel-full and -choice,
+# README's headline table and docs/results/README.md's full block from finished runs' reports, each run
+# published to docs/results/NAME first (never typed by hand). The karel-full and -choice,
 # karel-oracle, -choice and -choice-rosette, vizdoom-medium and -choice, vizdoom-ifelse-medium and -choice
 # runs (over an hour, ~12, ~20, ~50, ~50, ~72, ~30, ~50, ~30 min; the -choice runs with --reuse-from) are
 # taken from their published copies unless RUNS names fresh ones.
