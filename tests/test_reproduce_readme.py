@@ -58,6 +58,19 @@ def test_the_full_block_keeps_its_runs_and_appends_new_ones(tmp_path):
     assert "| Karel, full split | - | not yet published |" in readme.read_text()
 
 
+def test_republishing_a_run_keeps_its_notes_and_drops_stale_plots(tmp_path):
+    readme = tmp_path / "README.md"
+    readme.write_text(f"{HEADLINE_BEGIN}\n{HEADLINE_END}\n")
+    (run,) = _runs(tmp_path, ["karel-oracle"])
+    published = tmp_path / "docs" / "results" / "karel-oracle"
+    (published / "plots").mkdir(parents=True)
+    (published / "plots" / "stale.png").write_bytes(b"")
+    (published / "NOTES.md").write_text("notes\n")
+    update_readme(readme, [run])
+    assert (published / "NOTES.md").read_text() == "notes\n" and not (published / "plots" / "stale.png").exists()
+    assert (published / "report.md").exists()
+
+
 def test_level_is_within_the_papers_std():
     assert difference(92.0, 91.4, 0.7) == "level, +0.6"
     assert difference(87.0, 88.0, 0.6) == "-1.0"

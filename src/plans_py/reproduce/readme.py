@@ -94,10 +94,10 @@ def publish(run_dir: Path, docs: Path) -> Path:
     target = docs / "results" / run_dir.name  # not a run directory: docs/results/
     if target.resolve() == run_dir.resolve():  # an already published run: nothing to copy
         return target
-    if target.exists():
-        shutil.rmtree(target)
     source, copy = RunLayout(run_dir), RunLayout(target)
-    copy.plots.mkdir(parents=True)
+    if copy.plots.exists():  # plots of the earlier run that this one does not make must not stay
+        shutil.rmtree(copy.plots)
+    copy.plots.mkdir(parents=True)  # what else is there (NOTES.md, written by hand) is kept
     for original, published_file in zip(_published(source), _published(copy), strict=True):
         shutil.copy2(original, published_file)
     for plot in source.plots.glob("*.png"):
