@@ -136,6 +136,9 @@ def results_section(run_dir: Path, published_at: Path) -> str:
             if value is not None:
                 parts.append(f"mean longest solver call {value:.3f} s ({label})")
         lines += ["Timing on this run's machine: " + "; ".join(parts) + ".", ""]
+    if (run_dir / "NOTES.md").exists():
+        lines += [f"Measurements and reasoning about this run: [{published_at.as_posix()}/NOTES.md]"
+                  f"({published_at.as_posix()}/NOTES.md).", ""]
     return "\n".join(lines)
 
 
