@@ -209,7 +209,7 @@ def update_readme(readme: Path, run_dirs: list[Path]) -> None:
     """Publish `run_dirs`, then rewrite the full block of docs/results/README.md and README's headline."""
     root = readme.parent
     docs = root / "docs"
-    results = docs / "results"
+    results = docs / "results"  # not a run directory: docs/results/
     index = results / "README.md"
     names = [publish(run_dir, docs).name for run_dir in run_dirs]
     if index.exists():
