@@ -79,7 +79,9 @@ INTRO = """\
 # Published results
 
 Every run published under docs/results/ by `make readme-results`, with its report, results.json,
-timing.json, config.toml and plots. The README's headline table is taken from four of them.
+timing.json, config.toml and plots. The README's headline table is taken from four of them. A run's
+NOTES.md, where it has one, holds the dated measurements and reasoning about it; those about no single
+run are in [../experiments.md](../experiments.md).
 
 """
 
