@@ -111,8 +111,9 @@ def results_section(run_dir: Path, published_at: Path) -> str:
     """One run's section of the full block; `published_at` is its folder relative to the block's file."""
     layout = RunLayout(run_dir)
     timing = json.loads(layout.timing.read_text()) if layout.timing.exists() else {}
-    config = layout.config.read_text().splitlines()
-    name = next((line.split("=", 1)[1].strip().strip('"') for line in config if line.startswith("name")), run_dir.name)
+    config = tomllib.loads(layout.config.read_text())
+    name = config.get("experiment", {}).get("name", run_dir.name)
+    split = config.get("infer", {}).get("split", "test")
     document = json.loads(layout.report_results.read_text())
     programs = max((sum(cell["counts"].values()) for cell in document["cells"]), default=0)
     seeds = max(len(document["seeds"]), 1)
@@ -121,7 +122,7 @@ def results_section(run_dir: Path, published_at: Path) -> str:
         "",
         f"From [{published_at.as_posix()}/report.md]({published_at.as_posix()}/report.md) (`plans reproduce "
         f"--config configs/{name}.toml`, {timing.get('measured_at', 'unknown date')}, "
-        f"{programs // seeds} test programs); accuracies in %, ours next to the paper's PLANS rows:",
+        f"{programs // seeds} {split} programs); accuracies in %, ours next to the paper's PLANS rows:",
         "",
         summary_table(run_dir),
         "",
