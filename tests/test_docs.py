@@ -38,8 +38,11 @@ def test_every_headline_number_is_the_results_json_it_links():
         assert link, f"{benchmark}: the report cell {report!r} is not a link to docs/results/NAME/report.md"
         run = ROOT / link.group(1)
         document = json.loads((run / "results.json").read_text())
-        config = tomllib.loads((run / "config.toml").read_text())["dataset"]
-        assert scale.startswith(f"{config['num_train']:,} train,") and scale.endswith(f"{config['num_test']:,} test")
+        config = tomllib.loads((run / "config.toml").read_text())
+        network = f"`{config['train']['arch']}`" if config["experiment"].get("seeds") else "no network"
+        dataset = config["dataset"]
+        assert scale == f"{dataset['num_train']:,} train, {network}, {dataset['num_test']:,} test", (
+            f"{benchmark}: README says {scale!r}; {REGENERATE}")
         ours, paper_model = models.split(" vs ")
         name, k = re.fullmatch(r"(.+), k = (\d+)", ours).groups()
         source, filter_ = ("oracle", "none") if name == "oracle specs" else ("network", name[7:-1])
