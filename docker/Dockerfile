@@ -18,6 +18,7 @@ COPY scripts ./scripts
 COPY src ./src
 COPY configs ./configs
 COPY tests ./tests
+COPY benchmarks ./benchmarks
 COPY docs ./docs
 COPY docker ./docker
 
