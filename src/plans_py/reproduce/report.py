@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from plans_py.envs import benchmark_environment
-from plans_py.evaluate import published
+from plans_py.evaluate import intervals, published
 from plans_py.files import write_json_atomic, write_text_atomic
 from plans_py.formats.results import read_results
 from plans_py.formats.run_layout import RunLayout
@@ -40,6 +40,7 @@ class Cell:
     counts: dict[str, int]  # outcome -> summed over seeds
     files: tuple[str, ...]
     variant: str = ""  # "" for the config's first [solve] variant, else "PROFILE_CHOICE"
+    interval: dict[str, list[float] | None] = dataclasses.field(default_factory=dict)  # metric -> [lo, hi] %
 
     @property
     def label(self) -> str:
@@ -79,16 +80,20 @@ def collect(config: ExperimentConfig, run_dir: Path) -> list[Cell]:
         values: dict[str, list[float]] = {m: [] for m in METRICS}
         counts: Counter[str] = Counter()
         files = []
+        rows = []
         for run in runs:
             path = RunLayout(run_dir).results(run.name)
-            summary = read_results(path)["summary"]
+            document = read_results(path)
+            summary = document["summary"]
+            rows.append(document["programs"])
             for metric in METRICS:
                 value = summary["accuracy"].get(metric)
                 if value is not None:
                     values[metric].append(100.0 * value)
             counts.update(summary["counts"])
             files.append(str(path.relative_to(run_dir)))
-        cells.append(Cell(source, k, filter_mode, values, dict(counts), tuple(files), variant))
+        cells.append(Cell(source, k, filter_mode, values, dict(counts), tuple(files), variant,
+                          intervals.cell_intervals(rows)))
     return cells
 
 
@@ -177,12 +182,15 @@ def results_document(
         "experiment": config.name,
         "env": config.env,
         "seeds": list(config.seeds),
+        "interval": {"confidence": intervals.CONFIDENCE, "replicates": intervals.REPLICATES,
+                     "rng_seed": intervals.RNG_SEED, "method": intervals.METHOD},
         "cells": [
             {
                 "source": c.source, "k": c.k, "filter": c.filter, **({"variant": c.variant} if c.variant else {}),
                 "accuracy_percent": {m: c.values[m] for m in METRICS},
                 "mean_percent": {m: c.mean(m) for m in METRICS},
                 "std_percent": {m: c.std(m) for m in METRICS},
+                "interval_percent": {m: c.interval.get(m) for m in METRICS},
                 "counts": c.counts,
                 "files": list(c.files),
             }
@@ -194,10 +202,11 @@ def results_document(
     }
 
 
-def _fmt(mean: float | None, std: float | None = None) -> str:
+def _fmt(mean: float | None, std: float | None = None, interval: list[float] | None = None) -> str:
     if mean is None:
         return "-"
-    return f"{mean:.1f} ± {std:.1f}" if std is not None else f"{mean:.1f}"
+    text = f"{mean:.1f} ± {std:.1f}" if std is not None else f"{mean:.1f}"
+    return text if interval is None else f"{text} [{interval[0]:.1f}, {interval[1]:.1f}]"
 
 
 def _accuracy_table(config: ExperimentConfig, cells: list[Cell], k: int) -> list[str]:
@@ -214,7 +223,7 @@ def _accuracy_table(config: ExperimentConfig, cells: list[Cell], k: int) -> list
         if cell.k != k:
             continue
         lines.append(
-            f"| {cell.label} | " + " | ".join(_fmt(cell.mean(m), cell.std(m)) for m in METRICS)
+            f"| {cell.label} | " + " | ".join(_fmt(cell.mean(m), cell.std(m), cell.interval.get(m)) for m in METRICS)
             + f" | {', '.join(cell.files)} |"
         )
     return lines
@@ -467,7 +476,8 @@ def write_report(config: ExperimentConfig, run_dir: Path, timing: dict[str, Any]
     lines = [f"# {config.name}: results", "",
              f"Config: `{config.path}` (copied to `config.toml`); environment `{config.env}`; seeds "
              f"{list(config.seeds)}; inference on the `{config.infer_split}` split. Ours are mean ± std over seeds "
-             "(std only with several seeds); the paper's PLANS rows are mean ± std over 3 trained models. "
+             f"(std only with several seeds) [{100 * intervals.CONFIDENCE:g} % bootstrap interval over programs and "
+             "seeds, docs/evaluation.md]; the paper's PLANS rows are mean ± std over 3 trained models. "
              "Program (semantic) counts execution-correct programs that are semantically equivalent to the ground "
              "truth (docs/evaluation.md). Each row names the files its numbers come from (relative to the run "
              "directory); paper rows name the table they come from.", ""]
