@@ -10,9 +10,12 @@ import click
 
 @click.command()
 @click.argument("results", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False, path_type=Path))
-def compare(results: tuple[Path, ...]) -> None:
+@click.option("--paired", is_flag=True, help="Two results files of the same programs: per metric, the programs only "
+              "one gets right, the exact McNemar p-value and a bootstrap interval of the difference.")
+def compare(results: tuple[Path, ...], paired: bool) -> None:
     """Print the accuracies, outcome counts and timings of RESULTS (files from `plans evaluate`)
-    in one table, one column each, labelled by `--label` or by their solver setup."""
+    in one table, one column each, labelled by `--label` or by their solver setup. With --paired, two
+    files compared program by program (matched by id)."""
     from plans_py.evaluate.report import format_comparison
 
     loaded = []
@@ -24,4 +27,11 @@ def compare(results: tuple[Path, ...]) -> None:
         if not isinstance(data, dict) or "summary" not in data or "provenance" not in data:
             raise ValueError(f"{path}: not a results file of `plans evaluate` (needs 'summary' and 'provenance')")
         loaded.append(data)
+    if paired:
+        from plans_py.evaluate.paired import format_paired
+
+        if len(loaded) != 2:
+            raise ValueError(f"--paired compares two results files, not {len(loaded)}")
+        click.echo(format_paired(*loaded, *results))
+        return
     click.echo(format_comparison(loaded, list(results)))
