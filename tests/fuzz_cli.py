@@ -55,7 +55,7 @@ COMMANDS: dict[str, list[tuple[str, ...]]] = {
     ],
     "solutions": [("evaluate", "{ds}", "{sol}", "--out", "{out}.json")],
     "meta": [("evaluate", "{ds}", "{sol}", "--out", "{out}.json")],
-    "results": [("compare", "{results}", "{results}")],
+    "results": [("compare", "{results}", "{results}"), ("compare", "--paired", "{results}", "{results}")],
     "prior": [("solve", "{specs}", "--backend", "z3", "--timeout", "5", "--profile", "plans-py", "--choose",
                "prior", "--prior", "{prior}", "--out", "{out}.jsonl")],
     "checkpoint": [

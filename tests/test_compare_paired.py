@@ -85,6 +85,18 @@ def test_other_programs_are_refused_in_one_line_naming_both_files(tmp_path, othe
     assert a in message and b in message
 
 
+def test_damaged_rows_are_refused_in_one_line(tmp_path):
+    good = write(tmp_path / "good.json", results({"x": True}))
+    damaged = {"missing": {"id": "x"},
+               "text": {"id": "x", "execution": "yes", "program": False, "sequence": False},
+               "number": {"id": 3, "execution": True, "program": True, "sequence": True}}
+    for name, row in damaged.items():
+        bad = write(tmp_path / f"{name}.json", {**results({"x": True}), "programs": [row]})
+        assert bad in refused(compare(good, bad))
+    twice = write(tmp_path / "twice.json", {**results({"x": True}), "programs": results({"x": True})["programs"] * 2})
+    assert "appears twice" in refused(compare(twice, good))
+
+
 def test_paired_needs_exactly_two_files(tmp_path):
     a = write(tmp_path / "a.json", results({"x": True}))
     assert "two results files" in refused(compare(a))

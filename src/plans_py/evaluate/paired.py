@@ -45,9 +45,13 @@ def _rows_by_id(document: dict[str, Any], path: str | Path) -> dict[str, dict[st
     for number, row in enumerate(programs):
         if not isinstance(row, dict) or not all(key in row for key in ("id", "execution", "program", "sequence")):
             raise ValueError(f"{path}: programs[{number}] lacks id, execution, program or sequence")
-        if str(row["id"]) in by_id:
+        if not all(isinstance(row[key], bool) for key in ("execution", "program", "sequence")):
+            raise ValueError(f"{path}: programs[{number}]: execution, program and sequence must be true or false")
+        if not isinstance(row["id"], str):
+            raise ValueError(f"{path}: programs[{number}]: id must be a string")
+        if row["id"] in by_id:
             raise ValueError(f"{path}: program id {row['id']!r} appears twice")
-        by_id[str(row["id"])] = row
+        by_id[row["id"]] = row
     return by_id
 
 
