@@ -6,6 +6,7 @@ import hashlib
 import json
 import re
 import shutil
+from pathlib import Path
 
 import pytest
 from tests.test_reproduce import TINY, reproduce
@@ -78,3 +79,12 @@ def test_intervals_and_published_outcomes_of_a_tiny_run(run, tmp_path, capsys):
     path.unlink()
     assert any("is missing" in p for p in check_outcomes(again))
     assert main(["check", str(again)]) == 1
+
+
+def test_every_published_run_with_outcome_files_is_recomputed_from_them():
+    """Runs published since outcomes are written carry them; each must reproduce its results.json."""
+    from plans_py.reproduce.outcomes import check_outcomes
+
+    root = Path(__file__).resolve().parents[1] / "docs" / "results"
+    for target in sorted(p for p in root.iterdir() if (p / "outcomes").is_dir()):
+        assert check_outcomes(target) == [], target
