@@ -286,16 +286,17 @@ def test_terminated_reproduce_takes_its_running_stage_down(tmp_path):
 # -- 9: no more workers than programs ----------------------------------------------------------------------
 
 
-def test_workers_are_capped_at_the_programs_left_with_a_warning_above_the_cpus(capsys):
+def test_workers_are_capped_at_the_programs_left_and_the_cpus_with_a_warning(capsys, monkeypatch):
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(64)))
     assert worker_count(64, 10) == 10
     assert worker_count(4, 0) == 1
     assert worker_count(1, 10) == 1
-    cpus = os.cpu_count() or 1
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
     capsys.readouterr()
-    assert worker_count(cpus + 1, cpus + 5) == cpus + 1
+    assert worker_count(3, 7) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "more than the" in err[0]
-    worker_count(cpus, cpus)
+    assert err == ["warning: --workers 3 capped at 2 (2 CPUs this process may use)"]
+    worker_count(2, 2)
     assert capsys.readouterr().err == ""
 
 

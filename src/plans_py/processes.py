@@ -15,6 +15,17 @@ cancelled, workers and their process groups killed, outputs left valid), and res
 Python's handler, because a command started in the background of a shell script inherits SIGINT
 ignored and could not be interrupted otherwise.
 
+An exception raised by a signal handler surfaces in whatever Python code runs next, and some code is
+run by the interpreter in places that cannot pass an exception on: the functions registered to run
+around `os.fork` (logging's, for one, in every pool start), finalisers and `__del__` methods. There
+Python prints "Exception ignored in ..." and drops it, and the signal is lost. So starting processes
+is done under `signals_deferred()`, which holds SIGTERM and SIGINT back until the start is over and
+then raises them; anything swallowed elsewhere is sent again (`_resend_swallowed`); and a forked child
+drops the parent's SIGTERM handler at once (it has no orderly path of its own to take).
+
+`cap_workers` is the one place that decides how many workers a command starts: never more than the
+CPUs they can run on, nor than the pieces of work left, with a warning line saying why.
+
 Run as a script (`python -S processes.py PROGRAM ARGS...`) it is the launcher that gives PROGRAM the
 parent-death signal of its process group leader: Rosette starts z3 itself, out of our reach, so the
 Racket worker is given a small shell script that execs this (see synth/rosette_backend.py). The
@@ -34,7 +45,8 @@ import os
 import signal
 import subprocess
 import sys
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
 
 PR_SET_PDEATHSIG = 1  # from <linux/prctl.h>
 
@@ -106,22 +118,121 @@ def kill_pool(pool) -> None:
             process.join(5)
 
 
-def _raise_terminated(signum, frame) -> None:
-    raise Terminated()
+# -- how many workers --------------------------------------------------------------------------------
+
+
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity mask, which taskset and container cpusets narrow),
+    not merely the machine's count."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def cap_workers(requested: int, work_left: int | None = None, cpus: int | None = None, *,
+                asked: str = "--workers", work: str = "pieces of work left",
+                cpus_where: str = "CPUs this process may use") -> int:
+    """How many workers to start for `requested`: at most `cpus` (None: no bound known) and at most
+    `work_left` (None: unknown), at least 1. A cap is reported on stderr in one line saying why: more
+    workers than CPUs only queue for them (and with the solver, their timeouts run while they wait),
+    and a worker without work costs its start (a process, an engine, a Racket and a z3) for nothing."""
+    if requested < 1:
+        raise ValueError(f"{asked} is {requested}; expected a number >= 1")
+    if work_left is not None and work_left < 1:
+        return 1  # nothing will run: no warning about workers that would have had nothing to do
+    bounds = [(max(1, bound), f"{bound} {what}") for bound, what in ((cpus, cpus_where), (work_left, work))
+              if bound is not None]
+    workers = min([requested, *(bound for bound, _ in bounds)])
+    if workers < requested:
+        why = "; ".join(reason for bound, reason in bounds if bound == workers)
+        print(f"warning: {asked} {requested} capped at {workers} ({why})", file=sys.stderr)
+    return workers
+
+
+# -- signals ------------------------------------------------------------------------------------------
+
+
+_EXCEPTIONS: dict[int, type[BaseException]] = {signal.SIGTERM: Terminated, signal.SIGINT: KeyboardInterrupt}
+
+
+class _Deferral(threading.local):
+    """Main-thread state of `signals_deferred` (a forked child starts afresh, see `_in_forked_child`)."""
+
+    depth = 0
+    pending: int | None = None
+
+
+_DEFERRAL = _Deferral()
+_INSTALLED: list[bool] = []
+
+
+def _on_signal(signum: int, frame) -> None:
+    if _DEFERRAL.depth:
+        _DEFERRAL.pending = _DEFERRAL.pending or signum  # the first one asked decides how the run ends
+        return
+    raise _EXCEPTIONS[signum]()
+
+
+@contextlib.contextmanager
+def signals_deferred() -> Iterator[None]:
+    """Hold SIGTERM and SIGINT back while the body runs (it starts processes: forking runs code whose
+    exceptions Python drops), then raise the first one that came. Only the main thread, where Python
+    runs signal handlers, defers; elsewhere this does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _DEFERRAL.depth += 1
+    try:
+        yield
+    finally:
+        _DEFERRAL.depth -= 1
+        if not _DEFERRAL.depth and _DEFERRAL.pending is not None:
+            signum, _DEFERRAL.pending = _DEFERRAL.pending, None
+            raise _EXCEPTIONS[signum]()  # replaces an exception in flight: the stop asked for wins
+
+
+def _in_forked_child() -> None:
+    """After os.fork, in the child (a pool worker): no orderly path of its own, so SIGTERM kills it
+    (the parent's handler would raise in the middle of the worker's start or its exit); and no
+    deferral inherited from the parent's start of it."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _DEFERRAL.depth, _DEFERRAL.pending = 0, None
+
+
+_previous_unraisablehook = sys.unraisablehook
+
+
+def _resend_swallowed(unraisable) -> None:
+    """sys.unraisablehook: a Terminated or KeyboardInterrupt that Python dropped (raised by our handler
+    inside a finaliser or a fork hook, outside any `signals_deferred`) is not printed but sent again,
+    from another thread a moment later, so that it is raised where the main thread can unwind."""
+    for signum, kind in _EXCEPTIONS.items():
+        if type(unraisable.exc_value) is kind:
+            again = threading.Timer(0.05, os.kill, (os.getpid(), signum))
+            again.daemon = True  # never holds up the interpreter's exit
+            again.start()
+            return
+    _previous_unraisablehook(unraisable)
 
 
 def install_signal_handlers() -> None:
     """At CLI start, in the main thread: SIGTERM -> Terminated, SIGINT -> KeyboardInterrupt (even when
-    the shell started us with SIGINT ignored)."""
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, _raise_terminated)
+    the shell started us with SIGINT ignored), neither of them lost while processes start."""
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
+    if not _INSTALLED:  # hooks cannot be unregistered: once per process
+        _INSTALLED.append(True)
+        os.register_at_fork(after_in_child=_in_forked_child)
+        sys.unraisablehook = _resend_swallowed
 
 
 def run_child(command: Sequence[str], grace_s: float = 10.0) -> int:
     """Run `command` (e.g. one stage of `plans reproduce`) tied to this process; returns its exit code.
     If this process is interrupted or terminated, the child gets SIGTERM (its own orderly shutdown),
     then SIGKILL after `grace_s` seconds."""
-    process = subprocess.Popen(list(command), preexec_fn=child_preexec())
+    with signals_deferred():
+        process = subprocess.Popen(list(command), preexec_fn=child_preexec())
     try:
         return process.wait()
     except BaseException:

@@ -49,11 +49,11 @@ from plans_py.data.shards import (
 from plans_py.dsl.syntax import parse, to_ids
 from plans_py.dsl.vocab import KAREL
 from plans_py.envs.karel import rollout_tensors
-from plans_py.executors import LOCAL, ExecutorSpec, open_executor
+from plans_py.executors import LOCAL, ExecutorSpec, Work, open_executor
 from plans_py.files import atomic_path, write_json_atomic
 from plans_py.formats.dataset import DATA_FILE, GENERATION_INFO, write_generation_info
 from plans_py.locks import exclusive_lock
-from plans_py.processes import kill_pool, pool_kwargs
+from plans_py.processes import kill_pool, pool_kwargs, signals_deferred
 from plans_py.provenance import provenance
 
 SHARD_SIZE = 500
@@ -287,7 +287,8 @@ def _run_sequential(partial: Path, config: KarelDatasetConfig, checkpoint: dict,
             batch.append(program)
             if len(batch) == SHARD_SIZE or program.index == config.num_total - 1:
                 name = f"shard_{len(checkpoint['shards']) + (pending is not None):05d}.h5"
-                future = writer.submit(write_shard, partial / name, batch)
+                with signals_deferred():  # the first submit starts the writer (fork)
+                    future = writer.submit(write_shard, partial / name, batch)
                 if pending is not None:
                     settle()
                 pending = (future, name, program.index + 1, streams.get_state())
@@ -320,7 +321,8 @@ def _run_parallel(partial: Path, config: KarelDatasetConfig, checkpoint: dict, w
     finished: dict[int, ShardSummary] = {}  # shards done but not yet recorded (a lower one still runs)
     # Shards still running once enough programs are recorded are not needed (or the run was
     # interrupted): their files are strays, so the executor kills its workers rather than wait for them.
-    with open_executor(executor, workers) as pool:
+    # A shard holds ~100 programs, so the programs left bound the shards that can still be needed.
+    with open_executor(executor, workers, work=Work(config.num_total - programs, "programs left to generate")) as pool:
         for (_, shard, _, _), summary in pool.map_unordered(_parallel_shard, jobs):
             finished[shard] = summary
             while programs < config.num_total and first in finished:

@@ -49,7 +49,7 @@ from plans_py.dsl.ast import iter_statements
 from plans_py.dsl.syntax import parse, to_ids
 from plans_py.dsl.vocab import VIZDOOM
 from plans_py.envs.vizdoom import FRAME_SIZE, POSITION_KEYS, SPAWNED_CLASSES, Rollout
-from plans_py.executors import LOCAL, ExecutorSpec, open_executor
+from plans_py.executors import LOCAL, ExecutorSpec, Work, open_executor
 from plans_py.files import atomic_path, write_json_atomic
 from plans_py.formats.dataset import DATA_FILE, GENERATION_INFO, write_generation_info
 from plans_py.locks import exclusive_lock
@@ -251,7 +251,7 @@ def _make_shards(partial: Path, config: VizdoomDatasetConfig, shards: list[int],
     # (plans_py/processes.py); each closes its engine on the way out, and an engine left by a SIGKILLed
     # worker loses its pipes to it. One local worker is this process itself.
     context = multiprocessing.get_context("spawn")
-    with open_executor(executor, min(workers, len(shards)), mp_context=context) as pool:
+    with open_executor(executor, workers, mp_context=context, work=Work(len(shards), "shards left to make")) as pool:
         for _ in pool.map_unordered(make_shard, [(config, shard, partial / shard_name(shard)) for shard in shards]):
             done += SHARD_SIZE
             if progress:

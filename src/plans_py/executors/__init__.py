@@ -78,22 +78,36 @@ class Executor(Protocol):
         ...
 
 
+@dataclass(frozen=True)
+class Work:
+    """How much work an executor is opened for, so that it starts no more workers than can have some
+    (plans_py.processes.cap_workers): `left` pieces (None: not known), described as `what`."""
+
+    left: int | None = None
+    what: str = "pieces of work left"
+
+
+UNKNOWN_WORK = Work()
+
+
 @contextlib.contextmanager
 def open_executor(
     spec: ExecutorSpec, workers: int, setup: Callable[..., None] | None = None, setup_args: Sequence = (),
-    mp_context=None,
+    mp_context=None, work: Work = UNKNOWN_WORK,
 ) -> Iterator[Executor]:
-    """An executor with `workers` workers, each of which first runs `setup(*setup_args)` (open a specs
-    file, start a solver) and keeps what it made for all the items it is given. Closed on exit: on a
-    normal exit the workers are stopped; on an exception (Ctrl-C included) they are killed at once."""
+    """An executor with at most `workers` workers, each of which first runs `setup(*setup_args)` (open a
+    specs file, start a solver) and keeps what it made for all the items it is given. Fewer are started
+    where there are fewer CPUs (this machine's, or the Ray cluster's) or less `work` left, with a warning
+    line. Closed on exit: on a normal exit the workers are stopped; on an exception (Ctrl-C included)
+    they are killed at once."""
     if spec.kind == "local":
         from plans_py.executors.local import LocalExecutor
 
-        executor: Any = LocalExecutor(workers, setup, setup_args, mp_context)
+        executor: Any = LocalExecutor(workers, setup, setup_args, mp_context, work)
     else:
         from plans_py.executors.ray_cluster import RayExecutor
 
-        executor = RayExecutor(spec, workers, setup, setup_args)
+        executor = RayExecutor(spec, workers, setup, setup_args, work)
     try:
         yield executor
     except BaseException:

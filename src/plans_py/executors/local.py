@@ -12,15 +12,16 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
-from plans_py.processes import kill_pool, pool_kwargs
+from plans_py.executors import UNKNOWN_WORK, Work
+from plans_py.processes import cap_workers, kill_pool, pool_kwargs, signals_deferred, usable_cpus
 
 IN_FLIGHT_PER_WORKER = 2  # one running, one queued: a worker never waits for this process to hand it work
 
 
 class LocalExecutor:
-    def __init__(self, workers: int, setup: Callable[..., None] | None, setup_args: Sequence, mp_context=None) -> None:
-        if workers < 1:
-            raise ValueError(f"workers must be >= 1, got {workers}")
+    def __init__(self, workers: int, setup: Callable[..., None] | None, setup_args: Sequence, mp_context=None,
+                 work: Work = UNKNOWN_WORK) -> None:
+        workers = cap_workers(workers, work.left, usable_cpus(), work=work.what)
         self.workers = workers
         self._pending: dict[concurrent.futures.Future, Sequence] = {}
         self._pool: ProcessPoolExecutor | None = None
@@ -42,7 +43,9 @@ class LocalExecutor:
             raise RuntimeError("internal: one map at a time (an abandoned map's items are only cancelled by close)")
         while True:
             while len(pending) < IN_FLIGHT_PER_WORKER * self.workers and (item := next(items, None)) is not None:
-                pending[pool.submit(function, *item)] = item
+                # A submit may start workers (fork): a signal then waits until they are started.
+                with signals_deferred():
+                    pending[pool.submit(function, *item)] = item
             if not pending:
                 return
             done, _ = concurrent.futures.wait(pending, return_when=concurrent.futures.FIRST_COMPLETED)

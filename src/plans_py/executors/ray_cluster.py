@@ -18,14 +18,13 @@ a cluster the actors are owned by this process, so Ray ends them when it goes, h
 from __future__ import annotations
 
 import os
-import sys
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from plans_py.executors import ExecutorError, ExecutorSpec
-from plans_py.processes import kill_when_gone
+from plans_py.executors import UNKNOWN_WORK, ExecutorError, ExecutorSpec, Work
+from plans_py.processes import cap_workers, kill_when_gone
 
 IN_FLIGHT_PER_ACTOR = 2  # one running, one queued: an actor never waits for the driver to hand it work
 WAIT_S = 1.0  # how long one wait for results blocks, so that Ctrl-C and SIGTERM are seen at once
@@ -101,19 +100,18 @@ def connect(ray, spec: ExecutorSpec):
 
 class RayExecutor:
     def __init__(self, spec: ExecutorSpec, workers: int, setup: Callable[..., None] | None,
-                 setup_args: Sequence) -> None:
-        if workers < 1:
-            raise ValueError(f"workers must be >= 1, got {workers}")
+                 setup_args: Sequence, work: Work = UNKNOWN_WORK) -> None:
+        cap_workers(workers)  # a bad count is refused before Ray starts
         ray = self._ray = import_ray(spec)
         self._reaper = connect(ray, spec)
         self._started_here = self._reaper is not None
         # Actors that the cluster has no CPUs for would wait for ever, and so would the items given them.
+        # The cluster's resources are one call to the head (the nodes report them), so always known.
         capacity = max(1, int(ray.cluster_resources().get("CPU", 1) // spec.cpus_per_task))
-        if workers > capacity:
-            print(f"warning: {workers} workers asked for, but the Ray cluster has CPUs for {capacity} at "
-                  f"{spec.cpus_per_task:g} CPU each; starting {capacity}", file=sys.stderr)
-            workers = capacity
-        self.workers = workers
+        self.workers = workers = cap_workers(
+            workers, work.left, capacity, work=work.what,
+            cpus_where=f"workers fit the Ray cluster's CPUs at {spec.cpus_per_task:g} CPU each",
+        )
         actor = ray.remote(num_cpus=spec.cpus_per_task, max_restarts=0)(_Worker)
         self._actors = [actor.remote(setup, setup_args) for _ in range(workers)]
         self._pending: dict[Any, tuple[Any, Sequence]] = {}  # object ref -> (actor, item)

@@ -18,7 +18,7 @@ from pathlib import Path
 from plans_py.files import write_json_atomic, write_text_atomic
 from plans_py.formats.run_layout import RunLayout
 from plans_py.formats.solutions import meta_path
-from plans_py.processes import run_child
+from plans_py.processes import cap_workers, run_child, usable_cpus
 from plans_py.reproduce.config import ConfigError, ExperimentConfig
 from plans_py.synth.choice import NEEDS_PRIOR
 from plans_py.synth.sketches import profile as get_profile
@@ -140,6 +140,14 @@ def _all_solve_runs(config: ExperimentConfig) -> list[SolveRun]:
     return out
 
 
+def training_processes(config: ExperimentConfig) -> int:
+    """[train] nproc_per_node, on the CPU no more than the CPUs here (each rank is a full training
+    process); on GPUs each rank takes its own, which the ranks check themselves."""
+    if config.device != "cpu":
+        return config.nproc_per_node
+    return cap_workers(config.nproc_per_node, cpus=usable_cpus(), asked="[train] nproc_per_node")
+
+
 def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -> list[Stage]:
     """Every stage of the run, in order. `generate_workers` only sets how many engine processes make a
     ViZDoom dataset (the same dataset for any number, so it is not part of the stage's settings); Karel
@@ -172,8 +180,8 @@ def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -
         command = ["train", str(dataset), "--out", str(model), "--config", str(layout.config),
                    "--seed", str(seed), "--device", config.device]
         steps = int(config.train.get("steps", 0)) or None
-        launch = plans_command(*command) if config.nproc_per_node == 1 else torchrun_command(config.nproc_per_node,
-                                                                                               *command)
+        nproc = training_processes(config)
+        launch = plans_command(*command) if nproc == 1 else torchrun_command(nproc, *command)
         out.append(Stage(f"train seed {seed}", model, launch, _train_complete(model, steps), trained[seed]))
     inferred: dict[str, dict[str, object]] = {}
     # Test-time augmentation is a setting of the network's specs only when used, so that runs made

@@ -9,18 +9,18 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
 from plans_py.dsl.vocab import vocabulary
-from plans_py.executors import LOCAL, ExecutorSpec, open_executor
+from plans_py.executors import LOCAL, ExecutorSpec, Work, open_executor
 from plans_py.files import write_json_atomic
 from plans_py.formats.solutions import CHOICE_KEYS, RESULT_KEYS, record_line
 from plans_py.formats.specs import Specs
 from plans_py.guards import KINDS, check_output, complete_lines_are_records, file_kind, same_path
 from plans_py.identity import file_sha256
 from plans_py.locks import exclusive_lock
+from plans_py.processes import cap_workers, usable_cpus
 from plans_py.provenance import provenance
 from plans_py.synth import likelihood
 from plans_py.synth.backend import Backend
@@ -141,15 +141,16 @@ def _prior(choose: str, prior_path: str | Path | None, profile: str) -> tuple[Pr
 # -- worker processes ---------------------------------------------------------------------------------
 
 
-def worker_count(requested: int, programs: int) -> int:
+PROGRAMS_LEFT = "programs left to solve"
+
+
+def worker_count(requested: int, programs: int, executor: ExecutorSpec = LOCAL) -> int:
     """Workers to start: never more than the programs left (each worker costs a process, and with
-    Rosette a Racket and a z3 process); a warning on stderr above the number of CPUs."""
-    workers = max(1, min(requested, programs))
-    cpus = os.cpu_count() or 1
-    if workers > cpus:
-        print(f"warning: --workers {workers} is more than the {cpus} CPUs here; programs will wait for the CPU "
-              "and their timeouts still count", file=sys.stderr)
-    return workers
+    Rosette a Racket and a z3 process), nor, on this machine, than its CPUs (programs would wait for the
+    CPU while their timeouts run); a cap is reported on stderr. A Ray cluster's CPUs are counted by the
+    executor once it has joined the cluster."""
+    cpus = usable_cpus() if executor.kind == "local" else None
+    return cap_workers(requested, programs, cpus, work=PROGRAMS_LEFT)
 
 
 _STATE: dict = {}
@@ -276,7 +277,7 @@ def _run_solve(
             if progress is not None:
                 progress(finished)
 
-        workers = worker_count(workers, len(todo)) if executor.kind == "local" else max(1, min(workers, len(todo)))
+        workers = worker_count(workers, len(todo), executor)
         if workers <= 1 and executor.kind == "local":
             _init_worker(str(specs_path), backend, z3_path, config)
             try:
@@ -292,7 +293,7 @@ def _run_solve(
             # the queued programs and kills the workers at once; what is written stays valid. Lines are
             # written here, in the order programs finish, so nothing done waits on a slow one.
             initargs = (str(specs_path), backend, z3_path, config)
-            with open_executor(executor, workers, _init_worker, initargs) as pool:
+            with open_executor(executor, workers, _init_worker, initargs, work=Work(len(todo), PROGRAMS_LEFT)) as pool:
                 for _, record in pool.map_unordered(_solve_one, [(program_id,) for program_id in todo]):
                     write(record)
     meta["counts"] = counts

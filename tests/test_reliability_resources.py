@@ -1,0 +1,260 @@
+"""Issue 11, resources: --workers capped at the CPUs and the work left (one function, every command
+and executor), and signals never lost while processes start."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from plans_py.cli import cli
+from plans_py.data.defaults import VizdoomDatasetConfig
+
+PLANS = [sys.executable, "-m", "plans_py"]
+ENV = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")}
+
+
+# -- 1: workers capped at the CPUs and at the work left ----------------------------------------------------
+
+
+@pytest.fixture()
+def cpus(monkeypatch):
+    """`cpus(n)`: this process may run on n CPUs (as under taskset), whatever the machine has."""
+
+    def set_cpus(n: int) -> None:
+        monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(n)))
+        monkeypatch.setattr(os, "cpu_count", lambda: n)
+
+    return set_cpus
+
+
+class PoolStarted(Exception):
+    """Stops a command at its pool's start: the test needs the worker count, not the work."""
+
+
+@pytest.fixture()
+def pools(monkeypatch) -> list[int]:
+    """The worker counts of the process pools the local executor opens (none is started)."""
+    from plans_py.executors import local
+
+    started: list[int] = []
+
+    def recording(workers, **kwargs):
+        started.append(workers)
+        raise PoolStarted
+
+    monkeypatch.setattr(local, "ProcessPoolExecutor", recording)
+    return started
+
+
+def test_cap_workers_is_the_one_rule_with_one_warning_line(capsys):
+    from plans_py.processes import cap_workers
+
+    assert cap_workers(1000, 6, 2, work="programs left") == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines == ["warning: --workers 1000 capped at 2 (2 CPUs this process may use)"]
+    assert cap_workers(1000, 3, 8, work="shards left") == 3
+    assert "capped at 3 (3 shards left)" in capsys.readouterr().err
+    assert cap_workers(4, 10, 4) == 4 and cap_workers(4, None, None) == 4
+    assert cap_workers(4, 0, 2) == 1  # nothing left to do: nothing to warn about
+    assert capsys.readouterr().err == ""
+    with pytest.raises(ValueError, match="--workers is 0"):
+        cap_workers(0)
+
+
+def test_generate_karel_starts_no_more_workers_than_cpus(tmp_path, cpus, pools):
+    cpus(3)
+    result = CliRunner().invoke(cli, ["generate", "karel", str(tmp_path / "ds"), "--num-train", "3", "--num-test",
+                                      "2", "--num-val", "1", "--workers", "1000"])
+    assert isinstance(result.exception, PoolStarted), result.output
+    assert pools == [3]
+    assert "--workers 1000 capped at 3 (3 CPUs" in result.stderr
+
+
+def test_generate_vizdoom_starts_no_more_workers_than_cpus_or_shards(tmp_path, cpus, pools):
+    from plans_py.data import vizdoom_dataset
+
+    config = VizdoomDatasetConfig.for_variant("main", num_train=25, num_test=0, num_val=0)  # 3 shards
+    cpus(2)
+    with pytest.raises(PoolStarted):
+        vizdoom_dataset.generate_dataset(tmp_path / "a", config, workers=1000)
+    cpus(16)
+    with pytest.raises(PoolStarted):
+        vizdoom_dataset.generate_dataset(tmp_path / "b", config, workers=1000)
+    assert pools == [2, 3]
+
+
+def test_solve_starts_no_more_workers_than_cpus(tiny_dataset, tmp_path, cpus, pools, capsys):
+    from plans_py.formats.specs import Specs
+    from plans_py.synth.oracle import oracle_specs
+    from plans_py.synth.runner import run_solve
+
+    specs = tmp_path / "specs.h5"
+    oracle_specs(tiny_dataset, specs, k=2)
+    with Specs(specs) as opened:
+        ids = list(opened.ids)[:5]
+    cpus(2)
+    with pytest.raises(PoolStarted):
+        run_solve(specs, tmp_path / "s.jsonl", "z3", workers=1000, timeout_s=20.0, ids=ids)
+    assert pools == [2]
+    assert "capped at 2 (2 CPUs" in capsys.readouterr().err
+
+
+class _FakeActor:
+    def __init__(self) -> None:
+        self.run = self
+
+    def remote(self, *args):
+        return self
+
+
+class _FakeRay:
+    """What RayExecutor asks of ray before any work: an existing connection to a 4-CPU cluster."""
+
+    def is_initialized(self) -> bool:
+        return True
+
+    def cluster_resources(self) -> dict:
+        return {"CPU": 4.0}
+
+    def remote(self, **options):
+        return lambda cls: _FakeActor()
+
+    def kill(self, actor, no_restart: bool) -> None:
+        pass
+
+
+def test_the_ray_executor_starts_no_more_actors_than_cluster_cpus_or_work(monkeypatch, capsys):
+    from plans_py.executors import ExecutorSpec, Work, open_executor
+
+    monkeypatch.setitem(sys.modules, "ray", _FakeRay())
+    with open_executor(ExecutorSpec("ray"), 1000, work=Work(3, "shards left")) as executor:
+        assert executor.workers == 3
+    with open_executor(ExecutorSpec("ray"), 1000, work=Work(100, "shards left")) as executor:
+        assert executor.workers == 4
+    err = capsys.readouterr().err
+    assert err.splitlines() == [
+        "warning: --workers 1000 capped at 3 (3 shards left)",
+        "warning: --workers 1000 capped at 4 (4 workers fit the Ray cluster's CPUs at 1 CPU each)",
+    ]
+
+
+def test_reproduce_starts_no_more_cpu_training_processes_than_cpus(tmp_path, cpus):
+    from plans_py.reproduce.config import load_config
+    from plans_py.reproduce.stages import stages
+
+    path = tmp_path / "x.toml"
+    path.write_text('[experiment]\nname = "x"\nenv = "karel"\nseeds = [0]\n\n[train]\nsteps = 2\nnproc_per_node = 64\n')
+    cpus(2)
+    train = next(stage for stage in stages(load_config(path), tmp_path / "run") if stage.name == "train seed 0")
+    assert "--nproc-per-node=2" in train.command
+
+
+# -- 1: a signal while processes start is never lost ----------------------------------------------------
+
+
+def _parents() -> dict[int, int]:
+    parents = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                fields = Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if fields[0] != "Z":
+                parents[int(entry)] = int(fields[1])
+    return parents
+
+
+def descendants(pid: int) -> set[int]:
+    parents, found, frontier = _parents(), set(), {pid}
+    while frontier:
+        frontier = {child for child, parent in parents.items() if parent in frontier} - found
+        found |= frontier
+    return found
+
+
+def terminate_when(command: list[str], marker: Path, within_s: float) -> tuple[int, str, set[int]]:
+    """Start `command`, SIGTERM it once `marker` exists, and wait `within_s` for it to end: (exit code,
+    stderr, every descendant seen). A command still running then is killed and reported as None."""
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=ENV)
+    seen: set[int] = set()
+    try:
+        deadline = time.monotonic() + 120
+        while not marker.exists() and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert marker.exists(), process.communicate()[1]
+        seen |= descendants(process.pid)
+        process.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + within_s
+        while process.poll() is None and time.monotonic() < deadline:
+            seen |= descendants(process.pid)
+            time.sleep(0.05)
+        code = process.poll()
+    finally:
+        if process.poll() is None:
+            process.kill()
+        _, err = process.communicate()
+    return code, err, seen
+
+
+def assert_none_alive(pids: set[int]) -> None:
+    deadline = time.monotonic() + 10
+    while pids & set(_parents()) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = pids & set(_parents())
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f"orphans: {left}"
+
+
+def test_one_sigterm_while_the_pool_starts_stops_generate(tmp_path):
+    """The SIGTERM arrives while the workers are forked: Python runs the fork hooks (logging's among
+    them, here a slow one) where it prints and drops any exception, so a Terminated raised there was lost."""
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("one CPU here: --workers 2 is capped at 1 and no pool starts")
+    marker = tmp_path / "forking"
+    code = (
+        "import os, sys, time\n"
+        "def slow_hook():\n"
+        f"    open({str(marker)!r}, 'a').close()\n"
+        "    time.sleep(1.0)\n"
+        "os.register_at_fork(after_in_parent=slow_hook)\n"
+        f"sys.argv = ['plans', 'generate', 'karel', {str(tmp_path / 'ds')!r}, '--num-train', '3', '--num-test', '2',"
+        " '--num-val', '1', '--workers', '2']\n"
+        "from plans_py.cli import main\n"
+        "main()\n"
+    )
+    returncode, err, children = terminate_when([sys.executable, "-c", code], marker, within_s=10)
+    assert returncode == 143, err
+    assert "Traceback" not in err and "Exception ignored" not in err, err
+    assert err.strip().splitlines()[-1].startswith("Terminated"), err
+    assert children, "the pool had started"
+    assert_none_alive(children)
+
+
+def test_a_sigterm_dropped_by_a_finaliser_is_sent_again(tmp_path):
+    marker = tmp_path / "finalising"
+    code = (
+        "import sys, time\n"
+        "from plans_py.processes import Terminated, install_signal_handlers\n"
+        "install_signal_handlers()\n"
+        "class Slow:\n"
+        "    def __del__(self):\n"
+        f"        open({str(marker)!r}, 'a').close()\n"
+        "        time.sleep(2)\n"
+        "try:\n"
+        "    Slow()\n"
+        "    time.sleep(60)\n"
+        "except Terminated:\n"
+        "    sys.exit(143)\n"
+    )
+    returncode, err, _ = terminate_when([sys.executable, "-c", code], marker, within_s=5)
+    assert returncode == 143, err
+    assert "Exception ignored" not in err, err
