@@ -1,8 +1,10 @@
 """Issue 11, resources: --workers capped at the CPUs and the work left (one function, every command
-and executor), and signals never lost while processes start."""
+and executor), signals never lost while processes start, and a full disk ending every writer in one line
+with nothing left behind."""
 
 from __future__ import annotations
 
+import errno
 import os
 import signal
 import subprocess
@@ -14,10 +16,24 @@ import pytest
 from click.testing import CliRunner
 
 from plans_py.cli import cli
-from plans_py.data.defaults import VizdoomDatasetConfig
+from plans_py.cli.common import USER_ERRORS
+from plans_py.data.defaults import KarelDatasetConfig, VizdoomDatasetConfig
 
 PLANS = [sys.executable, "-m", "plans_py"]
 ENV = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")}
+
+
+def one_line_error(error: BaseException, *words: str) -> None:
+    """An error that `plans` shows as one line ("Error: ..."), naming what it should."""
+    assert isinstance(error, USER_ERRORS), repr(error)
+    message = str(error)
+    assert "\n" not in message, message
+    for word in words:
+        assert word in message, message
+
+
+def temporaries(directory: Path) -> list[Path]:
+    return sorted(directory.rglob("*.tmp"))
 
 
 # -- 1: workers capped at the CPUs and at the work left ----------------------------------------------------
@@ -258,3 +274,201 @@ def test_a_sigterm_dropped_by_a_finaliser_is_sent_again(tmp_path):
     returncode, err, _ = terminate_when([sys.executable, "-c", code], marker, within_s=5)
     assert returncode == 143, err
     assert "Exception ignored" not in err, err
+
+
+# -- 2: a full disk --------------------------------------------------------------------------------------
+
+
+@pytest.fixture()
+def small_disk(tmp_path):
+    """`small_disk("40k")`: a directory on a tmpfs of that size (mounting needs root; skipped, saying
+    why, where it cannot be mounted: the simulated ENOSPC tests below cover the same code)."""
+    mounted: list[Path] = []
+
+    def mount(size: str) -> Path:
+        target = tmp_path / f"disk_{size}"
+        target.mkdir()
+        try:
+            result = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(target)],
+                                    capture_output=True, text=True, timeout=30)
+        except (OSError, subprocess.SubprocessError) as error:
+            pytest.skip(f"cannot mount a tmpfs here ({error})")
+        if result.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here ({result.stderr.strip() or 'mount failed'})")
+        mounted.append(target)
+        return target
+
+    yield mount
+    for target in mounted:
+        subprocess.run(["umount", "-l", str(target)], capture_output=True, timeout=30)
+
+
+def assert_one_error_line(result: subprocess.CompletedProcess, *words: str) -> None:
+    assert result.returncode == 1, (result.returncode, result.stderr[-3000:])
+    for noise in ("Traceback", "Exception ignored", "BrokenProcessPool", "Segmentation"):
+        assert noise not in result.stderr, result.stderr[-3000:]
+    errors = [line for line in result.stderr.splitlines() if line.startswith("Error:")]
+    assert len(errors) == 1, result.stderr[-3000:]
+    for word in words:
+        assert word in errors[0], errors[0]
+
+
+def test_infer_onto_a_full_disk_fails_in_one_line_leaving_nothing(tiny_dataset, small_disk):
+    disk = small_disk("40k")
+    result = subprocess.run([*PLANS, "infer", str(tiny_dataset), "--oracle", "--out", str(disk / "specs.h5")],
+                            capture_output=True, text=True, env=ENV, timeout=300)
+    assert_one_error_line(result, str(disk / "specs.h5"), "No space left on device", "bytes")
+    assert list(disk.iterdir()) == []  # no temporary file filling the disk for the next command
+
+
+def test_generate_onto_a_full_disk_fails_in_one_line_leaving_no_temporary_file(small_disk):
+    disk = small_disk("300k")
+    result = subprocess.run([*PLANS, "generate", "karel", str(disk / "ds"), "--num-train", "400", "--num-test",
+                             "50", "--num-val", "50", "--workers", "2"],
+                            capture_output=True, text=True, env=ENV, timeout=600)
+    assert_one_error_line(result, str(disk / "ds"), "No space left on device", "bytes")
+    assert temporaries(disk) == []
+
+
+def _failing_after(limit: int, real):
+    """A pwrite/write that writes `limit` bytes in all, then fails as a full disk does."""
+    written = [0]
+
+    def write(fd, data, *offset):
+        room = limit - written[0]
+        if room <= 0:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        done = real(fd, bytes(data)[:room], *offset)
+        written[0] += done
+        return done
+
+    return write
+
+
+def test_a_specs_file_on_a_full_disk_is_one_error_and_no_temporary_file(tiny_dataset, tmp_path, monkeypatch):
+    from plans_py.synth.oracle import oracle_specs
+
+    monkeypatch.setattr(os, "pwrite", _failing_after(5000, os.pwrite))
+    with pytest.raises(OSError) as raised:
+        oracle_specs(tiny_dataset, tmp_path / "specs.h5", k=3)
+    one_line_error(raised.value, str(tmp_path / "specs.h5"), "No space left on device", "bytes")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_worker_on_a_full_disk_is_one_error_from_the_parent(tmp_path, monkeypatch, cpus):
+    """A worker's ENOSPC comes back as the worker's one-line error, the pool is stopped and the
+    shards being written are removed (forked workers inherit the failing pwrite)."""
+    import multiprocessing
+
+    from plans_py.data.karel_dataset import generate_dataset
+
+    real = os.pwrite
+
+    def shard_writes_fail(fd, data, offset):
+        if "/.partial/.shard_" in os.readlink(f"/proc/self/fd/{fd}"):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real(fd, data, offset)
+
+    monkeypatch.setattr(os, "pwrite", shard_writes_fail)
+    cpus(2)
+    out = tmp_path / "ds"
+    started = time.monotonic()
+    with pytest.raises(OSError) as raised:
+        generate_dataset(out, KarelDatasetConfig(num_train=40, num_test=10, num_val=10), workers=2)
+    one_line_error(raised.value, str(out / ".partial" / "shard_"), "No space left on device", "bytes")
+    assert time.monotonic() - started < 120
+    assert multiprocessing.active_children() == []
+    assert temporaries(out) == []
+
+
+def disk_with_free(monkeypatch, free: int) -> None:
+    """Every disk reports `free` bytes free (shutil.disk_usage), whatever it holds."""
+    import shutil
+
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: shutil._ntuple_diskusage(10**9, 10**9 - free, free))
+
+
+def test_the_merge_is_refused_up_front_when_the_disk_cannot_hold_it(tmp_path, monkeypatch):
+    from plans_py.data.karel_dataset import generate_dataset
+
+    config = KarelDatasetConfig(num_train=6, num_test=2, num_val=2)
+    out = tmp_path / "ds"
+    disk_with_free(monkeypatch, 1000)
+    with pytest.raises(OSError) as raised:
+        generate_dataset(out, config)
+    one_line_error(raised.value, str(out / "data.hdf5"), "needs about", "1,000 bytes are free")
+    assert not (out / "data.hdf5").exists() and temporaries(out) == []
+    monkeypatch.undo()
+    generate_dataset(out, config)  # the shards were kept: the re-run only merges
+    assert (out / "data.hdf5").exists()
+
+
+def test_json_and_text_outputs_on_a_full_disk_name_the_file(tmp_path, monkeypatch):
+    from plans_py.files import write_json_atomic
+
+    def full(self, *args, **kwargs):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(Path, "write_text", full)
+    with pytest.raises(OSError) as raised:
+        write_json_atomic(tmp_path / "results.json", {"a": 1})  # results, reports, prior, meta, config.json
+    one_line_error(raised.value, str(tmp_path / "results.json"), "No space left on device")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_checkpoint_on_a_full_disk_names_the_file(tmp_path, monkeypatch):
+    """torch.save reports a full disk without its errno ("unexpected pos ...")."""
+    import torch
+
+    from plans_py.neural.checkpoint import save_checkpoint
+
+    def full(obj, path):
+        Path(path).write_bytes(b"PK")
+        raise RuntimeError("[enforce fail at inline_container.cc:672] . unexpected pos 576 vs 534")
+
+    monkeypatch.setattr(torch, "save", full)
+    disk_with_free(monkeypatch, 0)
+    with pytest.raises(OSError) as raised:
+        save_checkpoint(tmp_path, {"step": 1})
+    one_line_error(raised.value, str(tmp_path / "checkpoint.pt"), "disk is full", "bytes")
+    assert list(tmp_path.iterdir()) == []
+
+
+class _FullDiskOs:
+    """plans_py.files' view of `os` with a disk that takes `room` more bytes of os.write."""
+
+    def __init__(self, room: int) -> None:
+        self.write = _failing_after(room, os.write)
+
+    def __getattr__(self, name):
+        return getattr(os, name)
+
+
+def test_solutions_on_a_full_disk_stop_solve_with_whole_lines_only(tiny_dataset, tmp_path, monkeypatch):
+    from plans_py import files
+    from plans_py.formats.specs import Specs
+    from plans_py.synth.oracle import oracle_specs
+    from plans_py.synth.runner import run_solve
+
+    specs = tmp_path / "specs.h5"
+    oracle_specs(tiny_dataset, specs, k=2)
+    with Specs(specs) as opened:
+        ids = list(opened.ids)[:3]
+    out = tmp_path / "s.jsonl"
+    run_solve(specs, out, "z3", timeout_s=20.0, ids=ids[:1])
+    before = out.read_bytes()
+    monkeypatch.setattr(files, "os", _FullDiskOs(room=10))  # part of the next line fits
+    with pytest.raises(OSError) as raised:
+        run_solve(specs, out, "z3", timeout_s=20.0, ids=ids)
+    one_line_error(raised.value, str(out), "No space left on device", "bytes")
+    assert out.read_bytes() == before  # the torn line was cut off again
+
+
+def test_metrics_on_a_full_disk_stop_training_in_one_line(tiny_dataset, tmp_path, monkeypatch):
+    from plans_py import files
+    from plans_py.neural.train import TrainConfig, train
+
+    monkeypatch.setattr(files, "os", _FullDiskOs(room=0))
+    with pytest.raises(OSError) as raised:
+        train(tiny_dataset, tmp_path / "run", TrainConfig(arch="aligned", steps=2, batch_size=2, k=2))
+    one_line_error(raised.value, str(tmp_path / "run" / "metrics.csv"), "No space left on device")

@@ -16,6 +16,8 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
+from plans_py.files import WriteFailed
+
 
 class OutputLocked(ValueError):
     """Another process is writing the same output (a ValueError: the CLI shows it as one line)."""
@@ -62,7 +64,11 @@ def exclusive_lock(output: str | os.PathLike[str], what: str = "output") -> Iter
         os.close(fd)
     try:
         os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        try:
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        except OSError as error:  # a full disk: one line naming the file, as every writer gives
+            raise WriteFailed(f"{path}: {error.strerror}: the lock of {output} cannot be written; free some "
+                              "space or write it elsewhere") from None
         yield path
     finally:
         # Unlink before unlocking, so that nobody can lock this inode once it is no longer the path's.

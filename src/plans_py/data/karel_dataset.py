@@ -43,14 +43,16 @@ from plans_py.data.shards import (
     Candidate,
     config_diffs,
     finished_mismatch,
+    merge_bytes,
     merge_shards,
     partial_mismatch,
+    remove_temporaries,
 )
 from plans_py.dsl.syntax import parse, to_ids
 from plans_py.dsl.vocab import KAREL
 from plans_py.envs.karel import rollout_tensors
 from plans_py.executors import LOCAL, ExecutorSpec, Work, open_executor
-from plans_py.files import atomic_path, write_json_atomic
+from plans_py.files import atomic_hdf5, atomic_path, write_json_atomic
 from plans_py.formats.dataset import DATA_FILE, GENERATION_INFO, write_generation_info
 from plans_py.locks import exclusive_lock
 from plans_py.processes import kill_pool, pool_kwargs, signals_deferred
@@ -118,10 +120,11 @@ class ShardSummary:
 
 
 def write_shard(path: Path, programs: Sequence[GeneratedProgram]) -> ShardSummary:
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as file:
+    with atomic_hdf5(path) as out:
         for position, program in enumerate(programs):
-            write_program(file, str(position), program)
-        file.attrs["codes"] = json.dumps([p.code for p in programs])
+            write_program(out.file, str(position), program)
+            out.check()  # a full disk stops the shard here, with one line naming it
+        out.file.attrs["codes"] = json.dumps([p.code for p in programs])
     return ShardSummary(
         tuple(p.code for p in programs), tuple(max(d.num_states for d in p.seen) for p in programs)
     )
@@ -220,11 +223,16 @@ def _generate(
     for stray in partial.glob("shard_*.h5"):
         if stray.name not in known:
             stray.unlink()
-    if not independent_shards:
-        _run_sequential(partial, config, checkpoint, progress)
-    else:
-        _run_parallel(partial, config, checkpoint, workers, progress, executor)
-    _merge(out_dir, partial, config, checkpoint, settings)
+    remove_temporaries(partial)
+    try:
+        if not independent_shards:
+            _run_sequential(partial, config, checkpoint, progress)
+        else:
+            _run_parallel(partial, config, checkpoint, workers, progress, executor)
+        _merge(out_dir, partial, config, checkpoint, settings)
+    except BaseException:
+        remove_temporaries(partial)  # of the shards the killed workers were writing
+        raise
     shutil.rmtree(partial)
     return data_path
 
@@ -347,8 +355,10 @@ def _merge(out_dir: Path, partial: Path, config: KarelDatasetConfig, checkpoint:
                 for position, (code, max_len) in enumerate(zip(summary.codes, summary.max_seen_length, strict=True)):
                     yield Candidate(shard[str(position)], code, code, max_len)
 
+    needed = merge_bytes([partial / name for name in checkpoint["shards"]], checkpoint["programs"], config.num_total)
     ids = merge_shards(out_dir, candidates(), config.num_total,
-                       lambda longest_demo, longest_program: data_info(config, longest_demo, longest_program))
+                       lambda longest_demo, longest_program: data_info(config, longest_demo, longest_program),
+                       needed_bytes=needed)
     write_generation_info(
         out_dir, provenance("plans generate karel", settings=settings, seed=config.seed, num_programs=len(ids)),
     )

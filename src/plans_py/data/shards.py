@@ -15,7 +15,7 @@ from typing import Any
 
 import h5py
 
-from plans_py.files import atomic_path
+from plans_py.files import atomic_hdf5
 from plans_py.formats.dataset import DATA_FILE, GENERATION_INFO, write_data_info, write_ids
 
 PARTIAL_DIR = ".partial"
@@ -57,20 +57,38 @@ class Candidate:
     facts: Any = None  # whatever the writer needs back in `on_copy`
 
 
+def remove_temporaries(directory: Path) -> None:
+    """Delete the temporary files (files.atomic_path's `.NAME.XXXX.tmp`) of writes that never finished:
+    a worker killed while writing a shard (Ctrl-C, a failure elsewhere, SIGKILL) cannot remove its own,
+    and on a full disk they hold the space the next run needs. Only the holder of the directory's lock
+    calls this, so no write of another process is still going on."""
+    for stray in directory.glob(".*.tmp"):
+        stray.unlink(missing_ok=True)
+
+
+def merge_bytes(shards: Iterable[Path], programs_in_shards: int, num_total: int) -> int:
+    """About how many bytes data.hdf5 takes: the shards' share that the merge copies."""
+    total = sum(path.stat().st_size for path in shards)
+    return total * min(num_total, programs_in_shards) // max(1, programs_in_shards)
+
+
 def merge_shards(
     out_dir: Path, candidates: Iterable[Candidate], num_total: int,
     data_info: Callable[[int, int], Mapping[str, Any]],
     on_copy: Callable[[int, Candidate], None] | None = None,
     on_duplicate: Callable[[Candidate], None] | None = None,
+    needed_bytes: int | None = None,
 ) -> list[str]:
     """Copy the first `num_total` distinct candidates into OUT_DIR/data.hdf5 (atomically) under the ids
     `no_I_prog_len_L_max_s_h_len_M`, add `data_info(longest demo, longest program)`, write id.txt, and
-    return the ids. `on_copy(index, candidate)` sees each program copied, `on_duplicate` each dropped."""
+    return the ids. `on_copy(index, candidate)` sees each program copied, `on_duplicate` each dropped.
+    With `needed_bytes` (merge_bytes) a disk without that much free is refused before anything is copied."""
     ids: list[str] = []
     keys: set[str] = set()
     longest_demo = longest_program = 0
     offered = iter(candidates)
-    with atomic_path(out_dir / DATA_FILE) as tmp, h5py.File(tmp, "w") as out:
+    with atomic_hdf5(out_dir / DATA_FILE, needed_bytes) as target:
+        out = target.file
         # Pull no further than needed: a writer may offer shards beyond the last one it made.
         while len(ids) < num_total and (candidate := next(offered, None)) is not None:
             if candidate.key in keys:
@@ -81,6 +99,7 @@ def merge_shards(
             tokens = len(candidate.code.split())
             group_id = f"no_{len(ids)}_prog_len_{tokens}_max_s_h_len_{candidate.max_length}"
             candidate.group.file.copy(candidate.group, out, name=group_id)
+            target.check()  # a full disk stops the merge here, with one line naming data.hdf5
             if on_copy is not None:
                 on_copy(len(ids), candidate)
             ids.append(group_id)

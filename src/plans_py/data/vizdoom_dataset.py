@@ -41,8 +41,10 @@ from plans_py.data.shards import (
     Candidate,
     config_diffs,
     finished_mismatch,
+    merge_bytes,
     merge_shards,
     partial_mismatch,
+    remove_temporaries,
 )
 from plans_py.data.vizdoom_generator import GeneratedProgram, generate
 from plans_py.dsl.ast import iter_statements
@@ -50,7 +52,7 @@ from plans_py.dsl.syntax import parse, to_ids
 from plans_py.dsl.vocab import VIZDOOM
 from plans_py.envs.vizdoom import FRAME_SIZE, POSITION_KEYS, SPAWNED_CLASSES, Rollout
 from plans_py.executors import LOCAL, ExecutorSpec, Work, open_executor
-from plans_py.files import atomic_path, write_json_atomic
+from plans_py.files import atomic_hdf5, write_json_atomic
 from plans_py.formats.dataset import DATA_FILE, GENERATION_INFO, write_generation_info
 from plans_py.locks import exclusive_lock
 from plans_py.provenance import provenance
@@ -123,10 +125,11 @@ def write_shard(path: Path, programs: Sequence[GeneratedProgram]) -> None:
         }
         for p in programs
     ]
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as file:
+    with atomic_hdf5(path) as out:
         for position, program in enumerate(programs):
-            write_program(file, str(position), program)
-        file.attrs["programs"] = json.dumps(meta)
+            write_program(out.file, str(position), program)
+            out.check()  # a full disk stops the shard here, with one line naming it
+        out.file.attrs["programs"] = json.dumps(meta)
 
 
 def read_shard_meta(path: Path) -> list[dict]:
@@ -214,8 +217,13 @@ def _generate(
             raise partial_mismatch(out_dir, config_diffs(before["config"], settings["config"]) or ["shard format"])
     else:
         write_json_atomic(settings_path, settings)
-    _run_shards(partial, config, workers, progress, executor)
-    _merge(out_dir, partial, config, settings)
+    remove_temporaries(partial)  # of a run whose workers were killed while writing
+    try:
+        _run_shards(partial, config, workers, progress, executor)
+        _merge(out_dir, partial, config, settings)
+    except BaseException:
+        remove_temporaries(partial)
+        raise
     shutil.rmtree(partial)
     return data_path
 
@@ -305,10 +313,12 @@ def _merge(out_dir: Path, partial: Path, config: VizdoomDatasetConfig, settings:
     def duplicate(candidate: Candidate) -> None:
         stats.duplicates += 1
 
+    shards = sorted(partial.glob("shard_*.h5"))
+    needed = merge_bytes(shards, sum(len(read_shard_meta(path)) for path in shards), config.num_total)
     ids = merge_shards(out_dir, candidates(), config.num_total,
                        lambda longest_demo, longest_program: data_info(config, longest_demo, longest_program,
                                                                        longest_pos),
-                       on_copy=copied, on_duplicate=duplicate)
+                       on_copy=copied, on_duplicate=duplicate, needed_bytes=needed)
     write_json_atomic(out_dir / STATS, stats.summary())
     write_generation_info(
         out_dir,

@@ -31,7 +31,6 @@ before this module existed have none, and result files must stay identical): it 
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,7 +39,7 @@ import h5py
 import numpy as np
 
 from plans_py.dsl.vocab import VOCABULARIES
-from plans_py.files import write_json_atomic
+from plans_py.files import AtomicHDF5, write_json_atomic
 from plans_py.formats.json_files import check_version, read_json_object
 
 FORMAT = "plans-specs/1"
@@ -102,9 +101,9 @@ class SpecsWriter:
         provenance: dict | None = None, dataset_identity: str | None = None,
     ) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
-        self.file = h5py.File(self._tmp, "w")
+        # A full disk ends the write with one line and no temporary file left (files.AtomicHDF5).
+        self._out = AtomicHDF5(self.path)
+        self.file = self._out.file
         attrs = {"format": FORMAT, "env": env, "k": k, "source": source, "num_actions": num_actions,
                  "num_perceptions": num_perceptions, "provenance": json.dumps(provenance or {}, default=str)}
         if dataset_identity is not None:
@@ -125,16 +124,15 @@ class SpecsWriter:
         group["perception_conf"] = np.concatenate(
             [d.perception_conf for d in demos] or [np.zeros((0, p))]
         ).astype(np.float32)
+        self._out.check()
 
     def close(self) -> None:
         """Finish the file and move it into place."""
-        self.file.close()
-        os.replace(self._tmp, self.path)
+        self._out.commit()
 
     def abort(self) -> None:
         """Drop the unfinished file; an older complete file under `path` stays untouched."""
-        self.file.close()
-        self._tmp.unlink(missing_ok=True)
+        self._out.discard()
 
     def __enter__(self) -> SpecsWriter:
         return self

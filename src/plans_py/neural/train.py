@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import dataclasses
+import io
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -34,7 +35,7 @@ from plans_py.config_values import (
     is_int,
     read_table,
 )
-from plans_py.files import write_json_atomic, write_text_atomic
+from plans_py.files import AppendFile, write_json_atomic, write_text_atomic
 from plans_py.identity import dataset_identity
 from plans_py.neural.augment import AUGMENTATIONS, augment, check_augmentation
 from plans_py.neural.checkpoint import (
@@ -234,14 +235,23 @@ def evaluate(model, split: SplitArrays, device: torch.device, batch_size: int = 
     }
 
 
+def _csv_lines(rows: list[dict], header: bool = False) -> str:
+    """Metrics rows as CSV text, formatted alike whether written as training goes or kept by a resume."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=METRIC_FIELDS, restval="")
+    if header:
+        writer.writeheader()
+    writer.writerows(rows)
+    return buffer.getvalue()
+
+
 def _trim_metrics(path: Path, step: int) -> None:
     """Drop metric rows written after the checkpoint we resume from (they will be written again)."""
     if not path.exists():
         return
-    with path.open() as handle:
+    with path.open(newline="") as handle:
         rows = [row for row in csv.DictReader(handle) if int(row["step"]) <= step]
-    lines = [",".join(METRIC_FIELDS)] + [",".join(row.get(f, "") for f in METRIC_FIELDS) for row in rows]
-    write_text_atomic(path, "\n".join(lines) + "\n")
+    write_text_atomic(path, _csv_lines(rows, header=True))
 
 
 def _resume_state(run_dir: Path, config: TrainConfig) -> dict | None:
@@ -352,15 +362,15 @@ def _checkpoint_state(
     }
 
 
-def _open_metrics(path: Path, step: int):
-    """The metrics CSV opened for appending after `step` (later rows of an earlier run cut), and its writer."""
+def _open_metrics(path: Path, step: int) -> AppendFile:
+    """The metrics CSV opened for appending after `step` (later rows of an earlier run cut). A row the
+    disk refuses is cut off again and stops training with one line naming the file."""
     _trim_metrics(path, step)
     new_file = not path.exists()
-    handle = path.open("a", newline="")
-    writer = csv.DictWriter(handle, fieldnames=METRIC_FIELDS)
+    metrics = AppendFile(path)
     if new_file:
-        writer.writeheader()
-    return handle, writer
+        metrics.write(_csv_lines([], header=True))
+    return metrics
 
 
 def train(
@@ -393,7 +403,7 @@ def train(
             "config": dataclasses.asdict(config), "shapes": shapes.to_dict(),
             "provenance": provenance("plans train", dataset=recorded_dataset, dataset_identity=identity),
         })
-        metrics_file, writer = _open_metrics(run_dir / METRICS, step)
+        metrics_file = _open_metrics(run_dir / METRICS, step)
     elapsed_before = float(state.get("elapsed_s", 0.0)) if state else 0.0
     started = time.perf_counter()
     keep = set(keep_steps(config))
@@ -421,8 +431,7 @@ def train(
                 if step % config.eval_every == 0 or last:
                     row.update({key: f"{value:.6f}" for key, value in evaluate(model, val_split, device).items()})
                 row["elapsed_s"] = f"{elapsed_before + time.perf_counter() - started:.1f}"
-                writer.writerow(row)
-                metrics_file.flush()
+                metrics_file.write(_csv_lines([row]))
                 last_row = row
                 window = _Window()
             if writes and (step % config.checkpoint_every == 0 or last or step in keep):

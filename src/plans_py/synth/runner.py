@@ -8,13 +8,12 @@ known; re-running skips the ids already there (a torn last line from a crash is 
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Callable
 from pathlib import Path
 
 from plans_py.dsl.vocab import vocabulary
 from plans_py.executors import LOCAL, ExecutorSpec, Work, open_executor
-from plans_py.files import write_json_atomic
+from plans_py.files import AppendFile, write_json_atomic
 from plans_py.formats.solutions import CHOICE_KEYS, RESULT_KEYS, record_line
 from plans_py.formats.specs import Specs
 from plans_py.guards import KINDS, check_output, complete_lines_are_records, file_kind, same_path
@@ -265,13 +264,12 @@ def _run_solve(
     finished = len(program_ids) - len(todo)
     if progress is not None:
         progress(finished)
-    with open(out, "a") as handle:
+    # Each line is written whole and synced, or cut off again with one error line on a full disk.
+    with AppendFile(out) as handle:
 
         def write(record: dict) -> None:
             nonlocal finished
-            handle.write(record_line(record))
-            handle.flush()
-            os.fsync(handle.fileno())
+            handle.write(record_line(record), sync=True)
             counts[record["status"]] = counts.get(record["status"], 0) + 1
             finished += 1
             if progress is not None:
