@@ -1,9 +1,10 @@
 """Issue 11, resources: --workers capped at the CPUs and the work left (one function, every command
-and executor), signals never lost while processes start, and a full disk ending every writer in one line
-with nothing left behind."""
+and executor), signals never lost while processes start, a full disk ending every writer in one line
+with nothing left behind, and metrics.csv after a resume equal to an uninterrupted run's."""
 
 from __future__ import annotations
 
+import csv
 import errno
 import os
 import signal
@@ -472,3 +473,42 @@ def test_metrics_on_a_full_disk_stop_training_in_one_line(tiny_dataset, tmp_path
     with pytest.raises(OSError) as raised:
         train(tiny_dataset, tmp_path / "run", TrainConfig(arch="aligned", steps=2, batch_size=2, k=2))
     one_line_error(raised.value, str(tmp_path / "run" / "metrics.csv"), "No space left on device")
+
+
+# -- 3: metrics.csv after a resume ------------------------------------------------------------------------
+
+TIMING = ("demos_per_s", "elapsed_s")
+
+
+def metrics_without_timing(run: Path) -> list[str]:
+    """metrics.csv's lines, as written, with the timing columns blanked."""
+    with (run / "metrics.csv").open(newline="") as handle:
+        rows = list(csv.reader(handle))
+    header = rows[0]
+    timing = {header.index(name) for name in TIMING}
+    return [",".join("" if i in timing else value for i, value in enumerate(row)) for row in rows]
+
+
+def test_metrics_after_a_resume_equal_an_uninterrupted_runs(karel_dataset, tmp_path):
+    import torch
+
+    from plans_py.neural.train import TrainConfig, train
+
+    dataset = karel_dataset(24, 4, 4)
+    config = TrainConfig(arch="aligned", steps=12, batch_size=4, k=3, checkpoint_every=4, log_every=5,
+                         eval_every=10, eval_programs=4, seed=1)
+    whole, parts = tmp_path / "whole", tmp_path / "parts"
+    train(dataset, whole, config)
+
+    def interrupt(step, total, row):
+        if step == 7:  # the last checkpoint is at step 4, between the rows of steps 0 and 5
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(dataset, parts, config, progress=interrupt)
+    # Loadable as plain data (what the window adds to the checkpoint included).
+    assert torch.load(parts / "checkpoint.pt", weights_only=True)["step"] == 4
+    train(dataset, parts, config)
+    assert [line.split(",")[0] for line in metrics_without_timing(whole)] == ["step", "5", "10", "12"]
+    assert metrics_without_timing(parts) == metrics_without_timing(whole)
+    assert (parts / "metrics.csv").read_bytes().count(b"\r\n") == (whole / "metrics.csv").read_bytes().count(b"\r\n")

@@ -327,14 +327,25 @@ def training_step(
 
 
 class _Window:
-    """Training losses summed since the last metrics row, and when that row was written."""
+    """Training losses summed since the last metrics row, and the training time they took. A checkpoint
+    carries them (`state`), so that the first row after a resume averages the same steps, to the same
+    bits, as an uninterrupted run's: plain floats and an int, loadable with torch.load(weights_only=True)."""
 
     FIELDS = ("loss", "action_loss", "perception_loss", "action_acc", "perception_acc")
 
-    def __init__(self) -> None:
+    def __init__(self, saved: dict | None = None) -> None:
         self.sums = dict.fromkeys(self.FIELDS, 0.0)
         self.count = 0
+        self.seconds_before = 0.0
+        if saved is not None:  # a checkpoint from before windows were saved has none: start afresh
+            self.sums.update({key: float(saved["sums"][key]) for key in self.FIELDS})
+            self.count = int(saved["count"])
+            self.seconds_before = float(saved["seconds"])
         self.started = time.perf_counter()
+
+    def state(self) -> dict:
+        return {"sums": dict(self.sums), "count": self.count,
+                "seconds": self.seconds_before + time.perf_counter() - self.started}
 
     def add(self, losses: Losses) -> None:
         values = (losses.total, losses.action, losses.perception, losses.action_accuracy, losses.perception_accuracy)
@@ -343,7 +354,7 @@ class _Window:
         self.count += 1
 
     def row(self, step: int, demos_per_step: int) -> dict:
-        seconds = time.perf_counter() - self.started
+        seconds = self.seconds_before + time.perf_counter() - self.started
         row: dict = {"step": step, **{key: f"{value / self.count:.6f}" for key, value in self.sums.items()}}
         row["demos_per_s"] = f"{self.count * demos_per_step / seconds:.1f}"
         return row
@@ -351,7 +362,7 @@ class _Window:
 
 def _checkpoint_state(
     config: TrainConfig, shapes: Shapes, step: int, model: nn.Module, optimizer: torch.optim.Optimizer,
-    dataset: str, identity: str, elapsed_s: float,
+    dataset: str, identity: str, elapsed_s: float, window: dict | None = None,
 ) -> dict:
     return {
         "arch": config.arch, "shapes": shapes.to_dict(), "config": dataclasses.asdict(config), "step": step,
@@ -359,6 +370,8 @@ def _checkpoint_state(
         # The path the run was started with stays recorded; the identity is what resumes check.
         "dataset": dataset, "dataset_identity": identity,
         "elapsed_s": elapsed_s,
+        # The losses summed since the last metrics row (_Window.state).
+        "metrics_window": window,
     }
 
 
@@ -410,7 +423,7 @@ def train(
 
     def checkpoint() -> None:
         saved = _checkpoint_state(config, shapes, step, model, optimizer, recorded_dataset, identity,
-                                  elapsed_before + time.perf_counter() - started)
+                                  elapsed_before + time.perf_counter() - started, window.state())
         # The copy first: a crash between the two writes resumes from an earlier step and redoes this one
         # with the same batches, rewriting the same copy.
         if step in keep:
@@ -418,7 +431,7 @@ def train(
         save_checkpoint(run_dir, saved)
 
     model.train()
-    window, last_row = _Window(), {}
+    window, last_row = _Window(state.get("metrics_window") if state else None), {}
     if progress is not None:
         progress(step, config.steps, {})
     try:
