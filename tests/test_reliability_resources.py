@@ -234,8 +234,12 @@ def assert_none_alive(pids: set[int]) -> None:
 def test_one_sigterm_while_the_pool_starts_stops_generate(tmp_path):
     """The SIGTERM arrives while the workers are forked: Python runs the fork hooks (logging's among
     them, here a slow one) where it prints and drops any exception, so a Terminated raised there was lost."""
+    import multiprocessing
+
     if len(os.sched_getaffinity(0)) < 2:
         pytest.skip("one CPU here: --workers 2 is capped at 1 and no pool starts")
+    if multiprocessing.get_start_method() != "fork":
+        pytest.skip("pools here start their workers in a fork server: this process runs no fork hooks")
     marker = tmp_path / "forking"
     code = (
         "import os, sys, time\n"
@@ -363,6 +367,8 @@ def test_a_worker_on_a_full_disk_is_one_error_from_the_parent(tmp_path, monkeypa
 
     from plans_py.data.karel_dataset import generate_dataset
 
+    if multiprocessing.get_start_method() != "fork":
+        pytest.skip("pools here do not fork: the workers would not inherit the failing pwrite")
     real = os.pwrite
 
     def shard_writes_fail(fd, data, offset):
