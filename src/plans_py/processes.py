@@ -231,11 +231,15 @@ def run_child(command: Sequence[str], grace_s: float = 10.0) -> int:
     """Run `command` (e.g. one stage of `plans reproduce`) tied to this process; returns its exit code.
     If this process is interrupted or terminated, the child gets SIGTERM (its own orderly shutdown),
     then SIGKILL after `grace_s` seconds."""
-    with signals_deferred():
-        process = subprocess.Popen(list(command), preexec_fn=child_preexec())
+    process = None
     try:
+        # A signal during the start is raised once the child exists, so that it is stopped in order too.
+        with signals_deferred():
+            process = subprocess.Popen(list(command), preexec_fn=child_preexec())
         return process.wait()
     except BaseException:
+        if process is None:
+            raise
         with contextlib.suppress(ProcessLookupError):
             process.send_signal(signal.SIGTERM)
         try:
