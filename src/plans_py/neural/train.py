@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import dataclasses
+import io
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -34,7 +35,7 @@ from plans_py.config_values import (
     is_int,
     read_table,
 )
-from plans_py.files import write_json_atomic, write_text_atomic
+from plans_py.files import AppendFile, write_json_atomic, write_text_atomic
 from plans_py.identity import dataset_identity
 from plans_py.neural.augment import AUGMENTATIONS, augment, check_augmentation
 from plans_py.neural.checkpoint import (
@@ -234,14 +235,23 @@ def evaluate(model, split: SplitArrays, device: torch.device, batch_size: int = 
     }
 
 
+def _csv_lines(rows: list[dict], header: bool = False) -> str:
+    """Metrics rows as CSV text, formatted alike whether written as training goes or kept by a resume."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=METRIC_FIELDS, restval="")
+    if header:
+        writer.writeheader()
+    writer.writerows(rows)
+    return buffer.getvalue()
+
+
 def _trim_metrics(path: Path, step: int) -> None:
     """Drop metric rows written after the checkpoint we resume from (they will be written again)."""
     if not path.exists():
         return
-    with path.open() as handle:
+    with path.open(newline="") as handle:
         rows = [row for row in csv.DictReader(handle) if int(row["step"]) <= step]
-    lines = [",".join(METRIC_FIELDS)] + [",".join(row.get(f, "") for f in METRIC_FIELDS) for row in rows]
-    write_text_atomic(path, "\n".join(lines) + "\n")
+    write_text_atomic(path, _csv_lines(rows, header=True))
 
 
 def _resume_state(run_dir: Path, config: TrainConfig) -> dict | None:
@@ -321,14 +331,25 @@ def training_step(
 
 
 class _Window:
-    """Training losses summed since the last metrics row, and when that row was written."""
+    """Training losses summed since the last metrics row, and the training time they took. A checkpoint
+    carries them (`state`), so that the first row after a resume averages the same steps, to the same
+    bits, as an uninterrupted run's: plain floats and an int, loadable with torch.load(weights_only=True)."""
 
     FIELDS = ("loss", "action_loss", "perception_loss", "action_acc", "perception_acc")
 
-    def __init__(self) -> None:
+    def __init__(self, saved: dict | None = None) -> None:
         self.sums = dict.fromkeys(self.FIELDS, 0.0)
         self.count = 0
+        self.seconds_before = 0.0
+        if saved is not None:  # a checkpoint from before windows were saved has none: start afresh
+            self.sums.update({key: float(saved["sums"][key]) for key in self.FIELDS})
+            self.count = int(saved["count"])
+            self.seconds_before = float(saved["seconds"])
         self.started = time.perf_counter()
+
+    def state(self) -> dict:
+        return {"sums": dict(self.sums), "count": self.count,
+                "seconds": self.seconds_before + time.perf_counter() - self.started}
 
     def add(self, losses: Losses) -> None:
         values = (losses.total, losses.action, losses.perception, losses.action_accuracy, losses.perception_accuracy)
@@ -337,7 +358,7 @@ class _Window:
         self.count += 1
 
     def row(self, step: int, demos_per_step: int) -> dict:
-        seconds = time.perf_counter() - self.started
+        seconds = self.seconds_before + time.perf_counter() - self.started
         row: dict = {"step": step, **{key: f"{value / self.count:.6f}" for key, value in self.sums.items()}}
         row["demos_per_s"] = f"{self.count * demos_per_step / seconds:.1f}"
         return row
@@ -345,7 +366,7 @@ class _Window:
 
 def _checkpoint_state(
     config: TrainConfig, shapes: Shapes, step: int, model: nn.Module, optimizer: torch.optim.Optimizer,
-    dataset: str, identity: str, elapsed_s: float,
+    dataset: str, identity: str, elapsed_s: float, window: dict | None = None,
 ) -> dict:
     return {
         "arch": config.arch, "shapes": shapes.to_dict(), "config": dataclasses.asdict(config), "step": step,
@@ -353,18 +374,20 @@ def _checkpoint_state(
         # The path the run was started with stays recorded; the identity is what resumes check.
         "dataset": dataset, "dataset_identity": identity,
         "elapsed_s": elapsed_s,
+        # The losses summed since the last metrics row (_Window.state).
+        "metrics_window": window,
     }
 
 
-def _open_metrics(path: Path, step: int):
-    """The metrics CSV opened for appending after `step` (later rows of an earlier run cut), and its writer."""
+def _open_metrics(path: Path, step: int) -> AppendFile:
+    """The metrics CSV opened for appending after `step` (later rows of an earlier run cut). A row the
+    disk refuses is cut off again and stops training with one line naming the file."""
     _trim_metrics(path, step)
     new_file = not path.exists()
-    handle = path.open("a", newline="")
-    writer = csv.DictWriter(handle, fieldnames=METRIC_FIELDS)
+    metrics = AppendFile(path)
     if new_file:
-        writer.writeheader()
-    return handle, writer
+        metrics.write(_csv_lines([], header=True))
+    return metrics
 
 
 def train(
@@ -397,14 +420,14 @@ def train(
             "config": dataclasses.asdict(config), "shapes": shapes.to_dict(),
             "provenance": provenance("plans train", dataset=recorded_dataset, dataset_identity=identity),
         })
-        metrics_file, writer = _open_metrics(run_dir / METRICS, step)
+        metrics_file = _open_metrics(run_dir / METRICS, step)
     elapsed_before = float(state.get("elapsed_s", 0.0)) if state else 0.0
     started = time.perf_counter()
     keep = set(keep_steps(config))
 
     def checkpoint() -> None:
         saved = _checkpoint_state(config, shapes, step, model, optimizer, recorded_dataset, identity,
-                                  elapsed_before + time.perf_counter() - started)
+                                  elapsed_before + time.perf_counter() - started, window.state())
         # The copy first: a crash between the two writes resumes from an earlier step and redoes this one
         # with the same batches, rewriting the same copy.
         if step in keep:
@@ -412,7 +435,7 @@ def train(
         save_checkpoint(run_dir, saved)
 
     model.train()
-    window, last_row = _Window(), {}
+    window, last_row = _Window(state.get("metrics_window") if state else None), {}
     if progress is not None:
         progress(step, config.steps, {})
     try:
@@ -425,8 +448,7 @@ def train(
                 if step % config.eval_every == 0 or last:
                     row.update({key: f"{value:.6f}" for key, value in evaluate(model, val_split, device).items()})
                 row["elapsed_s"] = f"{elapsed_before + time.perf_counter() - started:.1f}"
-                writer.writerow(row)
-                metrics_file.flush()
+                metrics_file.write(_csv_lines([row]))
                 last_row = row
                 window = _Window()
             if writes and (step % config.checkpoint_every == 0 or last or step in keep):
