@@ -17,6 +17,7 @@ from plans_py.cli.reproduce import reproduce
 from plans_py.cli.show import show
 from plans_py.cli.solve import solve
 from plans_py.cli.train import train
+from plans_py.logs import add_verbosity_options
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -35,6 +36,8 @@ def cli() -> None:
       plans evaluate   execution / program / sequence accuracy of solutions
       plans compare    several results.json side by side
       plans reproduce  all of the above from one config, ending in the paper's tables
+
+    -q (before or after the command's name) prints only results, warnings and errors; -v adds debug lines.
     """
 
 
@@ -42,6 +45,8 @@ generate.add_command(vizdoom)
 generate.add_command(vizdoom_ifelse)
 for command in (generate, show, train, infer, solve, evaluate, compare, reproduce, prior):
     cli.add_command(command)
+# -v/-q on the group and on every command under it (`plans -q solve ...` and `plans solve ... -q`).
+add_verbosity_options(cli)
 
 
 def main() -> None:

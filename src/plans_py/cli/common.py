@@ -1,4 +1,4 @@
-"""Helpers shared by the subcommands: clean error lines and progress bars."""
+"""Helpers shared by the subcommands: clean error lines (with -v, their traceback above) and progress bars."""
 
 from __future__ import annotations
 
@@ -36,6 +36,12 @@ def run_cli(group: click.Group) -> None:
         click.echo("Interrupted (re-run the same command to continue where it stopped).", err=True)
         sys.exit(130)
     except USER_ERRORS as error:
+        from plans_py.logs import VERBOSE, verbosity
+
+        if verbosity() == VERBOSE:  # -v: where it was raised, above the one line
+            import traceback
+
+            traceback.print_exception(error, file=sys.stderr)
         click.echo(f"Error: {error}", err=True)
         sys.exit(1)
 
@@ -46,7 +52,10 @@ class Progress:
     def __init__(self, total: int, description: str) -> None:
         from tqdm import tqdm
 
-        self.bar = tqdm(total=total, desc=description, unit="prog", dynamic_ncols=True, file=sys.stderr)
+        from plans_py.logs import progress_hidden
+
+        self.bar = tqdm(total=total, desc=description, unit="prog", dynamic_ncols=True, file=sys.stderr,
+                        disable=progress_hidden())
 
     def __call__(self, done: int) -> None:
         self.bar.update(done - self.bar.n)

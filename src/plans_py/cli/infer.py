@@ -85,7 +85,10 @@ class _bar:
 
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, desc="infer", unit="prog", file=sys.stderr, dynamic_ncols=True)
+            from plans_py.logs import progress_hidden
+
+            self.bar = tqdm(total=total, desc="infer", unit="prog", file=sys.stderr, dynamic_ncols=True,
+                            disable=progress_hidden())
         self.bar.update(done - self.bar.n)
 
     def __exit__(self, *exc) -> None:

@@ -9,6 +9,7 @@ import click
 
 from plans_py.cli.common import FiniteFloat, Progress
 from plans_py.cli.executor_options import executor_options
+from plans_py.logs import log
 from plans_py.synth.choice import CHOICES
 from plans_py.synth.filtering import ACTION_THRESHOLD, FILTER_MODES, PERCEPTION_THRESHOLD, FilterConfig
 from plans_py.synth.runner import BACKENDS
@@ -71,7 +72,7 @@ def solve(specs: Path, out: Path | None, emit_dir: Path | None, filter_mode: str
     if backend is None:
         backend, why = default_backend()
         choice = f"default: {backend} ({why})"
-        click.echo(f"backend: {choice}", err=True)
+        log.info(f"backend: {choice}")
     else:
         choice = f"--backend {backend}"
     config = FilterConfig(filter_mode, action_threshold, perception_threshold)
@@ -80,7 +81,7 @@ def solve(specs: Path, out: Path | None, emit_dir: Path | None, filter_mode: str
     def on_start(total: int, todo: int) -> None:
         nonlocal bar
         if todo < total:
-            click.echo(f"{out}: {total - todo} of {total} programs already solved, resuming", err=True)
+            log.info(f"{out}: {total - todo} of {total} programs already solved, resuming")
         bar = Progress(total, f"solve {backend}/{filter_mode}")
 
     start = time.perf_counter()

@@ -8,8 +8,8 @@ known; re-running skips the ids already there (a torn last line from a crash is 
 from __future__ import annotations
 
 import json
+import logging
 import os
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -147,8 +147,8 @@ def worker_count(requested: int, programs: int) -> int:
     workers = max(1, min(requested, programs))
     cpus = os.cpu_count() or 1
     if workers > cpus:
-        print(f"warning: --workers {workers} is more than the {cpus} CPUs here; programs will wait for the CPU "
-              "and their timeouts still count", file=sys.stderr)
+        logging.getLogger(__name__).warning(f"--workers {workers} is more than the {cpus} CPUs here; programs "
+                                            "will wait for the CPU and their timeouts still count")
     return workers
 
 
