@@ -7,6 +7,7 @@ stages was most of their time. That each stage is a child process, tied to its p
 test_a_change_to_a_finished_stage_is_refused_others_are_taken (real processes, one short stage) and by
 tests/test_reliability_processes.py."""
 
+import contextlib
 import json
 import shutil
 import subprocess
@@ -55,12 +56,31 @@ workers = 1
 """
 
 
-def in_process(command: Sequence[str]) -> int:
+class _Teed:
+    """A text stream that also gives what is written to `output(name, text)`, as run_child's pipes do."""
+
+    def __init__(self, stream, name: str, output) -> None:
+        self.stream, self.name, self.output = stream, name, output
+
+    def write(self, text: str) -> int:
+        self.output(self.name, text)
+        return self.stream.write(text)
+
+    def __getattr__(self, attribute: str):
+        return getattr(self.stream, attribute)
+
+
+def in_process(command: Sequence[str], output=None) -> int:
     """Run `python -m plans_py ARGS...` (a stage's command) in this process, with the exit code `plans`
-    itself would give (plans_py.cli.common.run_cli without its signal handlers)."""
+    itself would give (plans_py.cli.common.run_cli without its signal handlers); with `output`, what it
+    prints is also given to `output("stdout" | "stderr", text)`, as run_child does."""
     from plans_py.cli import cli
     from plans_py.cli.common import USER_ERRORS
 
+    if output is not None:
+        with (contextlib.redirect_stdout(_Teed(sys.stdout, "stdout", output)),
+              contextlib.redirect_stderr(_Teed(sys.stderr, "stderr", output))):
+            return in_process(command)
     assert list(command[:3]) == [sys.executable, "-m", "plans_py"], command
     try:
         cli.main(list(command[3:]), prog_name="plans", standalone_mode=False)

@@ -117,13 +117,21 @@ def install_signal_handlers() -> None:
     signal.signal(signal.SIGTERM, _raise_terminated)
 
 
-def run_child(command: Sequence[str], grace_s: float = 10.0) -> int:
+def run_child(command: Sequence[str], grace_s: float = 10.0,
+              output: Callable[[str, str], None] | None = None) -> int:
     """Run `command` (e.g. one stage of `plans reproduce`) tied to this process; returns its exit code.
     If this process is interrupted or terminated, the child gets SIGTERM (its own orderly shutdown),
-    then SIGKILL after `grace_s` seconds."""
-    process = subprocess.Popen(list(command), preexec_fn=child_preexec())
+    then SIGKILL after `grace_s` seconds. With `output`, the child's stdout and stderr are read through
+    pipes, shown on this process's own, and given as they come to `output("stdout" | "stderr", text)`."""
+    if output is None:
+        process = subprocess.Popen(list(command), preexec_fn=child_preexec())
+        readers: list = []
+    else:
+        process = subprocess.Popen(list(command), preexec_fn=child_preexec(), stdout=subprocess.PIPE,
+                                   stderr=subprocess.PIPE)
+        readers = [_relay(process.stdout, "stdout", output), _relay(process.stderr, "stderr", output)]
     try:
-        return process.wait()
+        code = process.wait()
     except BaseException:
         with contextlib.suppress(ProcessLookupError):
             process.send_signal(signal.SIGTERM)
@@ -133,6 +141,38 @@ def run_child(command: Sequence[str], grace_s: float = 10.0) -> int:
             process.kill()
             process.wait()
         raise
+    finally:
+        for reader in readers:
+            # A grandchild that outlived the child may hold the pipe open: its output is not waited for.
+            reader.join(grace_s)
+    return code
+
+
+def _relay(pipe, name: str, output: Callable[[str, str], None]):
+    """A thread copying `pipe` (a child's stdout or stderr) to this process's stream of that name and
+    to `output`, chunk by chunk as it comes (so progress bars move), decoded as UTF-8."""
+    import codecs
+    import threading
+
+    def relay() -> None:
+        decoder = codecs.getincrementaldecoder("utf-8")(errors="replace")
+        descriptor = pipe.fileno()
+        while True:
+            chunk = os.read(descriptor, 65536)
+            text = decoder.decode(chunk, final=not chunk)
+            if text:
+                stream = getattr(sys, name)
+                with contextlib.suppress(OSError, ValueError):  # a closed console must not stop the log
+                    stream.write(text)
+                    stream.flush()
+                output(name, text)
+            if not chunk:
+                break
+        pipe.close()
+
+    thread = threading.Thread(target=relay, name=f"relay {name}", daemon=True)
+    thread.start()
+    return thread
 
 
 def child_pids(name: str, parent: int | None = None) -> list[int]:

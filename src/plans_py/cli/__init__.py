@@ -39,6 +39,11 @@ def cli() -> None:
 
     -q (before or after the command's name) prints only results, warnings and errors; -v adds debug lines.
     """
+    import sys
+
+    from plans_py.logs import log
+
+    log.debug(f"plans-py {__version__}, Python {sys.version.split()[0]} at {sys.executable}")
 
 
 generate.add_command(vizdoom)

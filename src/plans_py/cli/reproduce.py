@@ -32,10 +32,26 @@ def reproduce(config_path: Path, run_dir: Path, dry_run: bool, stop_after: str |
     command finishes without redoing them and gives the same results.json. With --reuse-from OTHER_RUN,
     the generate and train stages are copied from OTHER_RUN where it made them with the same settings.
     """
+    from plans_py.logs import QUIET, verbosity
     from plans_py.reproduce.config import check_demo_counts, load_config
-    from plans_py.reproduce.report import summary_table, write_report
-    from plans_py.reproduce.reuse import copy_output, plan_reuse, source_seconds
-    from plans_py.reproduce.stages import check_run_dir, clean_incomplete, prepare_run_dir, run_stages, stages
+    from plans_py.reproduce.reuse import plan_reuse
+    from plans_py.reproduce.stages import check_run_dir, clean_incomplete, prepare_run_dir, stages
+
+    log = None
+    pending: list[str] = []  # lines said before RUN_DIR/log.txt is open
+
+    def show(line: str) -> None:
+        """A line about the run, not its result: hidden by -q."""
+        if verbosity() != QUIET:
+            click.echo(line)
+
+    def info(line: str) -> None:
+        """A line about the run, shown and kept in RUN_DIR/log.txt."""
+        show(line)
+        if log is None:
+            pending.append(line)
+        else:
+            log.line(line)
 
     # Everything that can be checked before a stage runs is checked here, --dry-run included.
     config = load_config(config_path)
@@ -43,27 +59,65 @@ def reproduce(config_path: Path, run_dir: Path, dry_run: bool, stop_after: str |
     stage_list = stages(config, run_dir, generate_workers=workers)
     check_run_dir(config, run_dir, stage_list)
     reuses = {}
+    not_reused = []
     for other in reuse_from:
         plan, skipped = plan_reuse(config, run_dir, other, stage_list)
         for reuse in plan:
             reuses.setdefault(reuse.stage, (other, reuse))
-        for line in skipped:
-            click.echo(f"not reused from {other}: {line}")
+        not_reused += [f"not reused from {other}: {line}" for line in skipped]
     if dry_run:
+        for line in not_reused:
+            click.echo(line)
         for stage in stage_list:
             state = "done" if stage.complete() else "reuse" if stage.name in reuses else "todo"
             click.echo(f"{state}  {stage.name}" + (f"  (from {reuses[stage.name][0]})" if stage.name in reuses else ""))
         return
+    for line in not_reused:
+        info(line)
     prepare_run_dir(config, run_dir, stage_list)
     clean_incomplete(run_dir)
-    from plans_py.files import write_json_atomic
     from plans_py.formats.run_layout import RunLayout
-    from plans_py.reproduce.timing import derived_timing, load_timing, record_stage
+    from plans_py.reproduce.runlog import RunLog
 
     layout = RunLayout(run_dir)
+    log = RunLog(layout.log)
+    try:
+        log.header(_invocation(config_path, run_dir, stop_after, workers, reuse_from))
+        for line in pending:
+            log.line(line)
+        _run(config, layout, stage_list, reuses, stop_after, info, show, log)
+    except BaseException as error:
+        # Why the run ended: a failed stage, an error of its own, Ctrl-C or SIGTERM.
+        log.line(f"ended: {type(error).__name__}: {error}" if str(error) else f"ended: {type(error).__name__}")
+        raise
+    finally:
+        log.close()
+
+
+def _invocation(config_path: Path, run_dir: Path, stop_after: str | None, workers: int,
+                reuse_from: tuple[Path, ...]) -> list[str]:
+    """The arguments of this `plans reproduce` as a user would type them (the log's header line)."""
+    from plans_py.logs import child_flags
+
+    argv = [*child_flags(), "reproduce", "--config", str(config_path), "--out", str(run_dir), "--workers", str(workers)]
+    argv += ["--stop-after", stop_after] if stop_after is not None else []
+    for other in reuse_from:
+        argv += ["--reuse-from", str(other)]
+    return argv
+
+
+def _run(config, layout, stage_list, reuses, stop_after, info, show, log) -> None:
+    """The stages after the checks, ending in the report."""
+    from plans_py.files import write_json_atomic
+    from plans_py.reproduce.report import summary_table, write_report
+    from plans_py.reproduce.reuse import copy_output, source_seconds
+    from plans_py.reproduce.stages import run_stages
+    from plans_py.reproduce.timing import derived_timing, load_timing, record_stage
+
+    run_dir = layout.root
     timing = load_timing(layout)
     for name, (other, reuse) in reuses.items():
-        click.echo(f"reuse {name}: copying {reuse.source} to {reuse.target}")
+        info(f"reuse {name}: copying {reuse.source} to {reuse.target}")
         copy_output(reuse)
         timing.setdefault("reused", {})[name] = {"from": str(other), "seconds_there": source_seconds(other, name)}
         write_json_atomic(layout.timing, timing)
@@ -77,12 +131,12 @@ def reproduce(config_path: Path, run_dir: Path, dry_run: bool, stop_after: str |
         if not matches:
             raise click.BadParameter(f"no stage starts with {stop_after!r}; stages: {', '.join(names)}",
                                      param_hint="--stop-after")
-        run_stages(stage_list[: matches[0] + 1], click.echo, record)
-        click.echo(f"stopped after '{names[matches[0]]}'; re-run without --stop-after to finish")
+        run_stages(stage_list[: matches[0] + 1], show, record, log)
+        info(f"stopped after '{names[matches[0]]}'; re-run without --stop-after to finish")
         return
-    run_stages(stage_list, click.echo, record)
+    run_stages(stage_list, show, record, log)
     timing.update(derived_timing(config, layout, timing))
     write_json_atomic(layout.timing, timing)
     report = write_report(config, run_dir, timing)
+    log.line(f"report: {report}")
     click.echo(f"\n{summary_table(run_dir)}\n\nreport: {report}")
-

@@ -3,6 +3,7 @@
     config.toml                      copy of the config the last run used (the stages read it)
     stages.json                      per stage, the config values it depends on (reproduce/stages.py)
     timing.json                      wall time per stage, and figures derived from it (reproduce/timing.py)
+    log.txt                          every run's stage commands, output, times, exit codes (reproduce/runlog.py)
     dataset/                         plans generate
     prior.json                       plans prior            (only when a [solve] variant chooses by prior)
     models/seed_S/                   plans train            (one per seed)
@@ -47,6 +48,10 @@ class RunLayout:
     @property
     def timing(self) -> Path:
         return self.root / "timing.json"
+
+    @property
+    def log(self) -> Path:
+        return self.root / "log.txt"
 
     @property
     def dataset(self) -> Path:

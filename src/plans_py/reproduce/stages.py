@@ -20,6 +20,7 @@ from plans_py.formats.run_layout import RunLayout
 from plans_py.formats.solutions import meta_path
 from plans_py.processes import run_child
 from plans_py.reproduce.config import ConfigError, ExperimentConfig
+from plans_py.reproduce.runlog import RunLog
 from plans_py.synth.choice import NEEDS_PRIOR
 from plans_py.synth.sketches import profile as get_profile
 
@@ -330,35 +331,63 @@ def prepare_run_dir(config: ExperimentConfig, run_dir: Path, stage_list: list[St
     write_text_atomic(layout.config, config.path.read_text())
 
 
+def with_flags(command: tuple[str, ...], flags: tuple[str, ...]) -> tuple[str, ...]:
+    """`command` (a `plans` or torchrun stage) with `plans` options `flags` before its subcommand."""
+    if not flags:
+        return command
+    at = command.index("plans_py") + 1
+    return (*command[:at], *flags, *command[at:])
+
+
 def run_stages(
-    stage_list: list[Stage], echo: Callable[[str], None], record: Callable[[str, float, bool], None]
+    stage_list: list[Stage], echo: Callable[[str], None], record: Callable[[str, float, bool], None],
+    log: RunLog | None = None,
 ) -> None:
     """Run every stage that is not complete yet; `record(name, seconds, fresh)` gets each run's wall
     time, `fresh` where the stage had no output to resume when it started (so time recorded for it
-    before went to an output that is gone: this run's time replaces it)."""
+    before went to an output that is gone: this run's time replaces it). With `log` (RUN_DIR/log.txt),
+    each stage's command, output, start, seconds and exit code are appended to it as they come."""
+    from plans_py import logs
+
+    def say(line: str) -> None:
+        echo(line)
+        if log is not None:
+            log.line(line)
+
     for number, stage in enumerate(stage_list, 1):
         prefix = f"[{number}/{len(stage_list)}] {stage.name}"
         if stage.complete():
-            echo(f"{prefix}: done already ({stage.output})")
+            say(f"{prefix}: done already ({stage.output})")
             continue
-        echo(f"{prefix}: {shown(stage.command)}")
+        # The stage says as much as this run was asked to (-q, -v).
+        command = with_flags(stage.command, logs.child_flags())
+        say(f"{prefix}: {shown(command)}")
+        logs.log.debug(f"{stage.name}: runs {' '.join(command)}")
         fresh = not stage.output.exists()
-        start = time.perf_counter()
+        started, start = time.strftime("%Y-%m-%d %H:%M:%S"), time.perf_counter()
+        returncode: int | None = None
         # The stage dies with this process (even on SIGKILL); interrupted or terminated, it is sent
         # SIGTERM so that it stops its own workers in order (plans_py/processes.py).
         try:
-            returncode = run_child(stage.command)
+            returncode = run_child(command) if log is None else run_child(command, output=log.output)
         finally:
+            seconds = time.perf_counter() - start
             # An interrupted stage's time counts too: the next run resumes it and adds its own, so a
             # training cut in two reports the whole time it took, not the last part only.
-            record(stage.name, time.perf_counter() - start, fresh)
+            record(stage.name, seconds, fresh)
+            if log is not None:
+                log.end_output()
+                ended = "interrupted" if returncode is None else f"rc {returncode}"
+                log.line(f"{prefix}: started {started}, {seconds:.1f} s, {ended}")
         if returncode != 0:
-            raise StageFailed(f"stage '{stage.name}' failed (exit code {returncode}); fix the cause and "
+            where = "its output is above" if log is None else f"its command and output are in {log.path}"
+            raise StageFailed(f"stage '{stage.name}' failed (rc {returncode}); {where}; fix the cause and "
                               "re-run the same command to continue from this stage")
 
 
 class StageFailed(ValueError):
-    """A stage's command failed; its own output above says why. Shown as one line by the CLI."""
+    """A stage's command failed; its output (on screen, and in RUN_DIR/log.txt) says why. Shown as one
+    line by the CLI."""
 
 
 def clean_incomplete(run_dir: Path) -> None:
