@@ -34,6 +34,7 @@ def reproduce(config_path: Path, run_dir: Path, dry_run: bool, stop_after: str |
     """
     from plans_py.logs import QUIET, verbosity
     from plans_py.reproduce.config import check_demo_counts, load_config
+    from plans_py.reproduce.preflight import check_cuda, cuda_stages, disk_check
     from plans_py.reproduce.reuse import plan_reuse
     from plans_py.reproduce.stages import check_run_dir, clean_incomplete, prepare_run_dir, stages
 
@@ -65,15 +66,31 @@ def reproduce(config_path: Path, run_dir: Path, dry_run: bool, stop_after: str |
         for reuse in plan:
             reuses.setdefault(reuse.stage, (other, reuse))
         not_reused += [f"not reused from {other}: {line}" for line in skipped]
+    needing_cuda = cuda_stages(stage_list, skipped=reuses)
+    cuda_names = {stage.name for stage in needing_cuda}
     if dry_run:
         for line in not_reused:
             click.echo(line)
         for stage in stage_list:
             state = "done" if stage.complete() else "reuse" if stage.name in reuses else "todo"
-            click.echo(f"{state}  {stage.name}" + (f"  (from {reuses[stage.name][0]})" if stage.name in reuses else ""))
+            click.echo(f"{state}  {stage.name}" + (f"  (from {reuses[stage.name][0]})" if stage.name in reuses else "")
+                       + ("  (needs CUDA)" if stage.name in cuda_names else ""))
+        disk, no_room = disk_check(config, run_dir, stage_list, reuses)
+        click.echo(disk)
+        check_cuda(config, needing_cuda)
+        if no_room is not None:
+            raise no_room
         return
     for line in not_reused:
         info(line)
+    if needing_cuda:
+        info(f"needs CUDA ([experiment] device = {config.device!r}): {', '.join(s.name for s in needing_cuda)}")
+    # Refused before RUN_DIR is made: a run that cannot finish leaves nothing behind.
+    check_cuda(config, needing_cuda)
+    disk, no_room = disk_check(config, run_dir, stage_list, reuses)
+    info(disk)
+    if no_room is not None:
+        raise no_room
     prepare_run_dir(config, run_dir, stage_list)
     clean_incomplete(run_dir)
     from plans_py.formats.run_layout import RunLayout
