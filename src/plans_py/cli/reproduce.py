@@ -12,7 +12,9 @@ import click
               help="An experiment config, e.g. configs/karel-quick.toml.")
 @click.option("--out", "run_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="The run directory; re-running with the same --out continues where it stopped.")
-@click.option("--dry-run", is_flag=True, help="List the stages and whether each is done, run nothing.")
+@click.option("--dry-run", is_flag=True,
+              help="List the stages, whether each is done and which need CUDA, and the dataset's estimated disk "
+                   "size against the free space; run nothing. Refused where the run would be.")
 @click.option("--stop-after", metavar="STAGE",
               help="Stop after the first stage whose name starts with STAGE (e.g. 'train'); re-run to go on.")
 @click.option("--workers", type=click.IntRange(1), default=2, show_default=True,
@@ -31,6 +33,7 @@ def reproduce(config_path: Path, run_dir: Path, dry_run: bool, stop_after: str |
     Stages whose outputs exist and are complete are skipped, so an interrupted run re-run with the same
     command finishes without redoing them and gives the same results.json. With --reuse-from OTHER_RUN,
     the generate and train stages are copied from OTHER_RUN where it made them with the same settings.
+    Every stage's command, output and time are appended to RUN_DIR/log.txt.
     """
     from plans_py.logs import QUIET, verbosity
     from plans_py.reproduce.config import check_demo_counts, load_config
