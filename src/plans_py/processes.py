@@ -127,8 +127,10 @@ def run_child(command: Sequence[str], grace_s: float = 10.0,
         process = subprocess.Popen(list(command), preexec_fn=child_preexec())
         readers: list = []
     else:
+        # Through a pipe a Python child would hold its stdout back until it exits.
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         process = subprocess.Popen(list(command), preexec_fn=child_preexec(), stdout=subprocess.PIPE,
-                                   stderr=subprocess.PIPE)
+                                   stderr=subprocess.PIPE, env=env)
         readers = [_relay(process.stdout, "stdout", output), _relay(process.stderr, "stderr", output)]
     try:
         code = process.wait()
