@@ -185,3 +185,17 @@ def test_every_line_is_in_the_file_before_the_log_is_closed(tmp_path):
     log.end_output()
     assert (tmp_path / "log.txt").read_text().splitlines()[-1] == "  | half a line"
     log.close()
+
+
+def test_a_log_that_fails_does_not_block_the_stage(capfd):
+    """A child writing more than a pipe holds still finishes when its output can no longer be logged."""
+    from plans_py.processes import run_child
+
+    def broken(stream, text):
+        raise OSError("No space left on device")
+
+    command = (sys.executable, "-c", "import sys; sys.stdout.write('x' * 300000); sys.stderr.write('done')")
+    assert run_child(command, grace_s=5, output=broken) == 0
+    captured = capfd.readouterr()
+    assert captured.out.count("x") == 300000 and "warning: this output is no longer logged" in captured.out
+    assert captured.err.startswith("done") and "no longer logged" in captured.err

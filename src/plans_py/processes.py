@@ -159,6 +159,9 @@ def _relay(pipe, name: str, output: Callable[[str, str], None]):
     def relay() -> None:
         decoder = codecs.getincrementaldecoder("utf-8")(errors="replace")
         descriptor = pipe.fileno()
+        logging = True
+        # The pipe is drained to the end whatever fails here: a child writing into a full pipe that
+        # nobody reads would block for ever, and this process with it.
         while True:
             chunk = os.read(descriptor, 65536)
             text = decoder.decode(chunk, final=not chunk)
@@ -167,7 +170,13 @@ def _relay(pipe, name: str, output: Callable[[str, str], None]):
                 with contextlib.suppress(OSError, ValueError):  # a closed console must not stop the log
                     stream.write(text)
                     stream.flush()
-                output(name, text)
+                if logging:
+                    try:
+                        output(name, text)
+                    except Exception as error:  # e.g. the log's disk is full: the child goes on
+                        logging = False
+                        with contextlib.suppress(OSError, ValueError):
+                            stream.write(f"\nwarning: this output is no longer logged ({error})\n")
             if not chunk:
                 break
         pipe.close()
