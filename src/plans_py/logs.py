@@ -54,12 +54,17 @@ class _Formatter(logging.Formatter):
 def set_verbosity(verbosity: int) -> None:
     """Set the level of the `plans_py` logger and whether progress bars show (QUIET, NORMAL, VERBOSE)."""
     _state["verbosity"] = verbosity
-    if not any(isinstance(h, _LineHandler) for h in log.handlers):
-        handler = _LineHandler()
-        handler.setFormatter(_Formatter())
-        log.addHandler(handler)
-        log.propagate = False  # one line per record, not a second one from a root handler
     log.setLevel(_LEVELS[verbosity])
+
+
+# Installed on import, not by the CLI only: a warning of code called without the CLI (a test, a script)
+# still reaches stderr as its one line, whatever handlers the root logger has.
+if not any(isinstance(handler, _LineHandler) for handler in log.handlers):
+    _handler = _LineHandler()
+    _handler.setFormatter(_Formatter())
+    log.addHandler(_handler)
+    log.propagate = False  # one line per record, not a second one from a root handler
+set_verbosity(NORMAL)
 
 
 def verbosity() -> int:

@@ -8,7 +8,6 @@ known; re-running skips the ids already there (a torn last line from a crash is 
 from __future__ import annotations
 
 import json
-import logging
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -21,6 +20,7 @@ from plans_py.formats.specs import Specs
 from plans_py.guards import KINDS, check_output, complete_lines_are_records, file_kind, same_path
 from plans_py.identity import file_sha256
 from plans_py.locks import exclusive_lock
+from plans_py.logs import log
 from plans_py.provenance import provenance
 from plans_py.synth import likelihood
 from plans_py.synth.backend import Backend
@@ -147,8 +147,8 @@ def worker_count(requested: int, programs: int) -> int:
     workers = max(1, min(requested, programs))
     cpus = os.cpu_count() or 1
     if workers > cpus:
-        logging.getLogger(__name__).warning(f"--workers {workers} is more than the {cpus} CPUs here; programs "
-                                            "will wait for the CPU and their timeouts still count")
+        log.warning(f"--workers {workers} is more than the {cpus} CPUs here; programs will wait for the CPU and "
+                    "their timeouts still count")
     return workers
 
 
