@@ -2,9 +2,9 @@
 
 One header line per invocation (`== TIME plans reproduce ARGS`), then per stage that runs: its
 command, everything it printed on stdout and stderr (a progress bar as its last state before each
-newline), and a closing line with its start time, wall seconds and exit code. The file is only ever
-appended to, one line at a time, each written through to the OS as it comes, so a run that crashes or
-is killed leaves every line it had printed.
+newline; blank lines left out), and a closing line with its start time, wall seconds and exit code.
+The file is only ever appended to, one line at a time, each written through to the OS as it comes,
+so a run that crashes or is killed leaves every line it had printed.
 """
 
 from __future__ import annotations
@@ -48,7 +48,8 @@ class RunLog:
             pending = self._partial.get(stream, "") + text
             *lines, rest = pending.split("\n")
             for line in lines:
-                self._file.write(OUTPUT_INDENT + _shown(line) + "\n")
+                if shown := _shown(line):  # blank lines (one that ends a progress bar) say nothing here
+                    self._file.write(OUTPUT_INDENT + shown + "\n")
             self._partial[stream] = rest
 
     def end_output(self) -> None:
