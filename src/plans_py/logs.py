@@ -81,6 +81,15 @@ def child_flags() -> tuple[str, ...]:
     return FLAGS[_state["verbosity"]]
 
 
+def say(line: str) -> None:
+    """A `log=` callback for library code that prints plain lines: "warning: ..." is a warning (always
+    shown), anything else an info line (hidden by -q)."""
+    if line.startswith("warning: "):
+        log.warning(line.removeprefix("warning: "))
+    else:
+        log.info(line)
+
+
 def _chosen(verbose: bool, quiet: bool) -> int | None:
     if verbose and quiet:
         raise click.UsageError("-v/--verbose and -q/--quiet exclude each other")

@@ -49,7 +49,7 @@ def train(dataset_dir: Path, run_dir: Path, config_file: Path | None, arch: str 
     if rank is not None and not rank.is_first:
         run_training(dataset_dir, run_dir, config, rank=rank)
         return
-    from plans_py.logs import progress_hidden
+    from plans_py.logs import progress_hidden, say
 
     bar = tqdm(total=config.steps, desc=f"train {config.arch}", unit="step", dynamic_ncols=True,
                disable=progress_hidden())
@@ -69,7 +69,7 @@ def train(dataset_dir: Path, run_dir: Path, config_file: Path | None, arch: str 
     # One trainer per run directory: a second one would interleave checkpoints and metrics rows.
     try:
         with exclusive_lock(run_dir, "run directory"):
-            row = run_training(dataset_dir, run_dir, config, progress=progress, log=tqdm.write, rank=rank)
+            row = run_training(dataset_dir, run_dir, config, progress=progress, log=say, rank=rank)
     finally:
         bar.close()
     summary = ", ".join(f"{key} {row[key]}" for key in ("step", "loss", "val_exact_demo") if row.get(key))
