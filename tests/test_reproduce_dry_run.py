@@ -15,7 +15,7 @@ from tests.test_reproduce import TINY, in_process
 import plans_py.reproduce.preflight
 import plans_py.reproduce.stages
 from plans_py.reproduce.config import load_config
-from plans_py.reproduce.preflight import estimate_dataset_bytes, peak_dataset_bytes
+from plans_py.reproduce.preflight import directory_bytes, estimate_dataset_bytes, peak_dataset_bytes
 
 ROOT = Path(__file__).resolve().parents[1]
 KAREL_PAPER = ROOT / "configs" / "karel-paper.toml"
@@ -101,22 +101,25 @@ def test_a_dataset_that_does_not_fit_is_refused_before_anything_is_made(tmp_path
     assert reproduce(capsys, config, out, "--dry-run")[0] == 0
 
 
-def test_a_reused_or_finished_dataset_needs_no_disk(tmp_path, capsys, monkeypatch):
+def test_a_reused_dataset_needs_its_size_and_a_finished_one_none(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(plans_py.reproduce.stages, "run_child", in_process)
     config = tmp_path / "tiny.toml"
     config.write_text(TINY)
     source = tmp_path / "source"
     assert reproduce(capsys, config, source, "--stop-after", "generate")[0] == 0
-    small_disk(monkeypatch, 1000)
+    size = directory_bytes(source / "dataset")
+    # Room for a copy (files are copied, not linked), not for generating it (twice the estimate).
+    small_disk(monkeypatch, size + 1000)
+    assert reproduce(capsys, config, tmp_path / "generated", "--dry-run")[0] == 1
     code, stdout, stderr = reproduce(capsys, config, tmp_path / "run", "--dry-run", "--reuse-from", str(source))
     assert code == 0, stderr
-    assert "reuse  generate" in stdout and "disk: the dataset is copied with --reuse-from" in stdout
+    assert "reuse  generate" in stdout and f"disk: the dataset is copied from {source / 'dataset'} (1.2 MB)" in stdout
+    small_disk(monkeypatch, size - 1000)
+    code, _, stderr = reproduce(capsys, config, tmp_path / "run", "--dry-run", "--reuse-from", str(source))
+    assert code == 1 and "copying it needs up to 1.2 MB more disk" in stderr
+    small_disk(monkeypatch, 0)
     code, stdout, stderr = reproduce(capsys, config, source, "--dry-run")
     assert code == 0 and "disk: the dataset is already generated" in stdout, stderr
-
-
-def directory_bytes(path: Path) -> int:
-    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
 
 
 def test_the_estimate_is_near_a_generated_datasets_size(tmp_path, capsys, monkeypatch):

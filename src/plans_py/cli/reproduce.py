@@ -69,6 +69,7 @@ def reproduce(config_path: Path, run_dir: Path, dry_run: bool, stop_after: str |
         for reuse in plan:
             reuses.setdefault(reuse.stage, (other, reuse))
         not_reused += [f"not reused from {other}: {line}" for line in skipped]
+    copied = {name: reuse.source for name, (_, reuse) in reuses.items()}
     needing_cuda = cuda_stages(stage_list, skipped=reuses)
     cuda_names = {stage.name for stage in needing_cuda}
     if dry_run:
@@ -78,7 +79,7 @@ def reproduce(config_path: Path, run_dir: Path, dry_run: bool, stop_after: str |
             state = "done" if stage.complete() else "reuse" if stage.name in reuses else "todo"
             click.echo(f"{state}  {stage.name}" + (f"  (from {reuses[stage.name][0]})" if stage.name in reuses else "")
                        + ("  (needs CUDA)" if stage.name in cuda_names else ""))
-        disk, no_room = disk_check(config, run_dir, stage_list, reuses)
+        disk, no_room = disk_check(config, run_dir, stage_list, copied)
         click.echo(disk)
         check_cuda(config, needing_cuda)
         if no_room is not None:
@@ -90,7 +91,7 @@ def reproduce(config_path: Path, run_dir: Path, dry_run: bool, stop_after: str |
         info(f"needs CUDA ([experiment] device = {config.device!r}): {', '.join(s.name for s in needing_cuda)}")
     # Refused before RUN_DIR is made: a run that cannot finish leaves nothing behind.
     check_cuda(config, needing_cuda)
-    disk, no_room = disk_check(config, run_dir, stage_list, reuses)
+    disk, no_room = disk_check(config, run_dir, stage_list, copied)
     info(disk)
     if no_room is not None:
         raise no_room

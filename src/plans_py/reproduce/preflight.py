@@ -5,7 +5,7 @@ the same and refuses the same way, so a run that cannot finish says so at once, 
 from __future__ import annotations
 
 import shutil
-from collections.abc import Collection
+from collections.abc import Collection, Mapping
 from pathlib import Path
 
 from plans_py.config_values import table_of
@@ -75,28 +75,38 @@ def nearest_existing(path: Path) -> Path:
     return path
 
 
+def directory_bytes(path: Path) -> int:
+    """Bytes of the files under `path` (0 where it does not exist)."""
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+
+
 def disk_check(config: ExperimentConfig, run_dir: Path, stage_list: list[Stage],
-               reused: Collection[str]) -> tuple[str, ConfigError | None]:
+               reused: Mapping[str, Path]) -> tuple[str, ConfigError | None]:
     """One line comparing the disk the dataset needs with the free space where RUN_DIR is, and the
-    refusal to raise when it does not fit (else None). A dataset already generated, or copied with
-    --reuse-from, needs none; a partial one needs what it lacks."""
+    refusal to raise when it does not fit (else None). `reused` maps the stages copied with --reuse-from
+    to their outputs there. A dataset already generated needs no space; a copied one its size there
+    (copied, not linked); a partial one the generate stage's peak less what it already holds."""
     generate = next(stage for stage in stage_list if stage.name == "generate")
     where = nearest_existing(run_dir)
     free = shutil.disk_usage(where).free
-    if generate.complete() or generate.name in reused:
-        how = "already generated" if generate.complete() else "copied with --reuse-from"
-        return f"disk: the dataset is {how}; {gigabytes(free)} free at {where}", None
-    size, peak = estimate_dataset_bytes(config), peak_dataset_bytes(config)
-    present = sum(p.stat().st_size for p in generate.output.rglob("*") if p.is_file())  # a partial run's shards
-    needed = max(0, peak - present)
-    line = (f"disk: the dataset takes about {gigabytes(size)} (estimate; up to {gigabytes(peak)} while its shards are "
-            f"merged), {gigabytes(free)} free at {where}")
+    if generate.complete():
+        return f"disk: the dataset is already generated; {gigabytes(free)} free at {where}", None
+    if generate.name in reused:
+        source = reused[generate.name]
+        size = needed = directory_bytes(source)
+        line = f"disk: the dataset is copied from {source} ({gigabytes(size)}), {gigabytes(free)} free at {where}"
+    else:
+        size, peak = estimate_dataset_bytes(config), peak_dataset_bytes(config)
+        needed = max(0, peak - directory_bytes(generate.output))  # a partial run's shards are there already
+        line = (f"disk: the dataset takes about {gigabytes(size)} (estimate; up to {gigabytes(peak)} while its shards "
+                f"are merged), {gigabytes(free)} free at {where}")
     if needed <= free:
         return line, None
+    how = "copying" if generate.name in reused else "generating"
     return line, ConfigError(
-        f"{config.path}: the [dataset] table makes a {config.env} dataset of about {gigabytes(size)}, needing "
-        f"up to {gigabytes(needed)} more disk while it is generated, but {where} has {gigabytes(free)} free; "
-        "free some space, choose another --out, or make the dataset smaller"
+        f"{config.path}: the [dataset] table makes a {config.env} dataset of about {gigabytes(size)}; {how} it "
+        f"needs up to {gigabytes(needed)} more disk, but {where} has {gigabytes(free)} free; free some space, "
+        "choose another --out, or make the dataset smaller"
     )
 
 
