@@ -59,10 +59,17 @@ def test_a_cuda_config_with_cuda_passes_the_dry_run(tmp_path, capsys, monkeypatc
     import torch
 
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
     code, stdout, stderr = reproduce(capsys, KAREL_PAPER, tmp_path / "run", "--dry-run")
     assert code == 0, stderr
     assert sum(line.endswith("(needs CUDA)") for line in stdout.splitlines()) == len(CUDA_STAGES)
     assert "disk: the dataset takes about 1.0 GB" in stdout
+    # A GPU that is not there is refused the same way.
+    second = tmp_path / "second.toml"
+    second.write_text(KAREL_PAPER.read_text().replace('device = "cuda"', 'device = "cuda:1"'))
+    code, _, stderr = reproduce(capsys, second, tmp_path / "run", "--dry-run")
+    assert code == 1 and stderr.strip().startswith(f"Error: {second}: [experiment] device = 'cuda:1', but torch "
+                                                   "sees 1 CUDA GPU(s) here (cuda:0 to cuda:0)")
 
 
 def test_a_cpu_config_needs_no_cuda(tmp_path, capsys, no_cuda):

@@ -126,10 +126,16 @@ def check_cuda(config: ExperimentConfig, needing: list[Stage]) -> None:
         return
     import torch
 
-    if torch.cuda.is_available():
-        return
-    raise ConfigError(
-        f"{config.path}: [experiment] device = {config.device!r}, but torch sees no CUDA GPU here "
-        f"(torch.cuda.is_available() is false); stages that need it: {', '.join(s.name for s in needing)}; run on a "
-        "machine with a GPU, or set device = \"cpu\" in [experiment] (much slower)"
-    )
+    names = ", ".join(stage.name for stage in needing)
+    if not torch.cuda.is_available():
+        raise ConfigError(
+            f"{config.path}: [experiment] device = {config.device!r}, but torch sees no CUDA GPU here "
+            f"(torch.cuda.is_available() is false); stages that need it: {names}; run on a machine with a GPU, "
+            "or set device = \"cpu\" in [experiment] (much slower)"
+        )
+    index = int(config.device.partition(":")[2] or 0)
+    if index >= (count := torch.cuda.device_count()):
+        raise ConfigError(
+            f"{config.path}: [experiment] device = {config.device!r}, but torch sees {count} CUDA GPU(s) here "
+            f"(cuda:0 to cuda:{count - 1}); stages that need it: {names}"
+        )
