@@ -38,8 +38,9 @@ def estimate_dataset_bytes(config: ExperimentConfig) -> int:
     cell), a ViZDoom frame 80 x 80 x 3 uint8; and then the measured gzip ratio of such states. The
     per-state perceptions and actions (a few bytes) and the HDF5 metadata are left out.
 
-    It is a typical size, not an upper bound: it is within 15 % of the datasets measured (the paper's
-    ViZDoom set comes out at about 135 GB, docs/vizdoom.md), and a run of unusually long demos is larger.
+    It is a typical size, not an upper bound: it is within 5 % of every dataset measured (from 20
+    ViZDoom and 70 Karel programs to the 35,000 of karel-full; vizdoom-paper comes out at 138 GB, the
+    135 GB docs/vizdoom.md extrapolates), and a dataset of unusually long demos is larger.
     While the generator merges its shards into data.hdf5 both exist: see `peak_dataset_bytes`."""
     from plans_py.data.dataset_config import dataset_config
     from plans_py.data.defaults import KarelDatasetConfig
