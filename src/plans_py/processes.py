@@ -227,16 +227,27 @@ def install_signal_handlers() -> None:
         sys.unraisablehook = _resend_swallowed
 
 
-def run_child(command: Sequence[str], grace_s: float = 10.0) -> int:
+def run_child(command: Sequence[str], grace_s: float = 10.0,
+              output: Callable[[str, str], None] | None = None) -> int:
     """Run `command` (e.g. one stage of `plans reproduce`) tied to this process; returns its exit code.
     If this process is interrupted or terminated, the child gets SIGTERM (its own orderly shutdown),
-    then SIGKILL after `grace_s` seconds."""
+    then SIGKILL after `grace_s` seconds. With `output`, the child's stdout and stderr are read through
+    pipes, shown on this process's own, and given as they come to `output("stdout" | "stderr", text)`."""
     process = None
+    readers: list = []
     try:
         # A signal during the start is raised once the child exists, so that it is stopped in order too.
         with signals_deferred():
-            process = subprocess.Popen(list(command), preexec_fn=child_preexec())
-        return process.wait()
+            if output is None:
+                process = subprocess.Popen(list(command), preexec_fn=child_preexec())
+            else:
+                # Through a pipe a Python child would hold its stdout back until it exits.
+                env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+                process = subprocess.Popen(list(command), preexec_fn=child_preexec(), stdout=subprocess.PIPE,
+                                           stderr=subprocess.PIPE, env=env)
+        if output is not None:
+            readers = [_relay(process.stdout, "stdout", output), _relay(process.stderr, "stderr", output)]
+        code = process.wait()
     except BaseException:
         if process is None:
             raise
@@ -248,6 +259,47 @@ def run_child(command: Sequence[str], grace_s: float = 10.0) -> int:
             process.kill()
             process.wait()
         raise
+    finally:
+        for reader in readers:
+            # A grandchild that outlived the child may hold the pipe open: its output is not waited for.
+            reader.join(grace_s)
+    return code
+
+
+def _relay(pipe, name: str, output: Callable[[str, str], None]):
+    """A thread copying `pipe` (a child's stdout or stderr) to this process's stream of that name and
+    to `output`, chunk by chunk as it comes (so progress bars move), decoded as UTF-8."""
+    import codecs
+    import threading
+
+    def relay() -> None:
+        decoder = codecs.getincrementaldecoder("utf-8")(errors="replace")
+        descriptor = pipe.fileno()
+        logging = True
+        # The pipe is drained to the end whatever fails here: a child writing into a full pipe that
+        # nobody reads would block for ever, and this process with it.
+        while True:
+            chunk = os.read(descriptor, 65536)
+            text = decoder.decode(chunk, final=not chunk)
+            if text:
+                stream = getattr(sys, name)
+                with contextlib.suppress(OSError, ValueError):  # a closed console must not stop the log
+                    stream.write(text)
+                    stream.flush()
+                if logging:
+                    try:
+                        output(name, text)
+                    except Exception as error:  # e.g. the log's disk is full: the child goes on
+                        logging = False
+                        with contextlib.suppress(OSError, ValueError):
+                            stream.write(f"\nwarning: this output is no longer logged ({error})\n")
+            if not chunk:
+                break
+        pipe.close()
+
+    thread = threading.Thread(target=relay, name=f"relay {name}", daemon=True)
+    thread.start()
+    return thread
 
 
 def child_pids(name: str, parent: int | None = None) -> list[int]:
