@@ -85,7 +85,7 @@ def _check(ctx: _Context) -> None:
 
 
 class _Compiler:
-    """Turns an AST into nested closures once, so that running it on many worlds is cheap.
+    """Turns an AST into closures once, so that running it on many worlds is cheap.
 
     Both budgets share the structure; only where the counter is checked and incremented differs.
     """
@@ -107,46 +107,48 @@ class _Compiler:
         return lambda ctx: ctx.world.sense(index)
 
     def block(self, block: Block) -> Step:
-        """A `stmt` node covering `block`; sequences nest to the right (stmt_stmt nodes)."""
-        if len(block) == 1:
-            inner = self.inner(block[0])
-            if self.generation:
+        """A `stmt` node covering `block`, run as a loop over its statements.
 
-                def single(ctx: _Context) -> None:
-                    if ctx.counter > MAX_FUNC_CALL:
-                        raise _Stop(Status.BUDGET)
-                    inner(ctx)
-                    ctx.counter += 1
+        The original interpreters nest a sequence to the right (`stmt_stmt` nodes: s1 then the rest),
+        which as closures costs one Python frame per statement and quadratic time to build. The loop
+        does the same counting, node by node, unrolled:
 
-            else:
+        * GENERATION: each statement's `stmt` node checks on entry and adds 1 on return; the enclosing
+          `stmt_stmt` node's check comes just before it, with the counter unchanged, so one check
+          stands for both. A `stmt_stmt` node adds its 2 on return, after the rest of the sequence, so
+          all of them (2 per statement but the last) are added after the last statement.
+        * EVALUATION: a `stmt_stmt` node checks and adds 1 twice before its head, whose `stmt` node
+          checks and adds 1 again: three check-and-add steps before every statement but the last, one
+          before the last. The three are one check of counter + 2 and one add of 3: the run stops at
+          the first failing check, and a stopped run's counter is never read again.
 
-                def single(ctx: _Context) -> None:
-                    if ctx.counter > MAX_FUNC_CALL:
-                        raise _Stop(Status.BUDGET)
-                    ctx.counter += 1
-                    inner(ctx)
-
-            return single
-        head, tail = self.block(block[:1]), self.block(block[1:])
+        The limit is read from MAX_FUNC_CALL at run time, not compile time (tests patch it).
+        """
+        steps = tuple(self.inner(stmt) for stmt in block)
         if self.generation:
-            # stmt and stmt_stmt both check on entry and add 1 on return.
+            deferred = 2 * (len(steps) - 1)
 
             def sequence(ctx: _Context) -> None:
-                if ctx.counter > MAX_FUNC_CALL:
+                for step in steps:
+                    if ctx.counter > MAX_FUNC_CALL:
+                        raise _Stop(Status.BUDGET)
+                    step(ctx)
+                    ctx.counter += 1
+                ctx.counter += deferred
+
+            return sequence
+        heads, last = steps[:-1], steps[-1]
+
+        def sequence(ctx: _Context) -> None:
+            for step in heads:
+                if ctx.counter + 2 > MAX_FUNC_CALL:
                     raise _Stop(Status.BUDGET)
-                head(ctx)
-                tail(ctx)
-                ctx.counter += 2
-
-        else:
-
-            def sequence(ctx: _Context) -> None:
-                _check(ctx)
-                ctx.counter += 1
-                _check(ctx)
-                ctx.counter += 1
-                head(ctx)
-                tail(ctx)
+                ctx.counter += 3
+                step(ctx)
+            if ctx.counter > MAX_FUNC_CALL:
+                raise _Stop(Status.BUDGET)
+            ctx.counter += 1
+            last(ctx)
 
         return sequence
 
