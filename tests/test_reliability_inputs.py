@@ -4,16 +4,25 @@ the field, before any output is written; the interpreter runs a long sequence as
 
 from __future__ import annotations
 
+import json
 import random
+import shutil
+import subprocess
+import sys
+import time
+import tracemalloc
+from pathlib import Path
 from unittest import mock
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from plans_py.dsl import semantics
+from plans_py.dsl import semantics, syntax
 from plans_py.dsl.semantics import MAX_FUNC_CALL, Budget, Status, _Compiler, _Context, _Stop, compile_program
 from plans_py.dsl.vocab import KAREL, VIZDOOM
+from plans_py.formats.solutions import meta_path
+from test_reliability_data import invoke  # refused with one line naming what it should
 from test_syntax import programs
 
 # -- the interpreter: a sequence is a loop, with the recursive interpreter's counting -----------------
@@ -122,3 +131,172 @@ def test_a_long_sequence_compiles_and_runs_without_recursion():
     for budget in Budget:
         run = compile_program(program, KAREL, budget)
         assert _outcome(run._run, _RandomWorld(0), max_actions=None)[0] in (Status.OK, Status.BUDGET)
+
+
+# -- programs beyond the DSL's limits -------------------------------------------------------------------
+
+
+def _moves(n: int) -> str:
+    return "DEF run m( " + "move " * n + "m)"
+
+
+def test_parse_refuses_a_program_over_the_token_limit_without_splitting_all_of_it():
+    limit = syntax.MAX_PROGRAM_TOKENS
+    assert len(syntax.to_tokens(syntax.parse(_moves(limit - 4), KAREL))) == limit
+    text = _moves(4_000_000)
+    tracemalloc.start()
+    try:
+        with pytest.raises(syntax.ParseError, match=f"more than {limit} tokens"):
+            syntax.parse(text, KAREL)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 2_000_000, peak  # a full split would hold 4 million strings
+    with pytest.raises(syntax.ParseError, match=f"more than {limit} tokens"):
+        syntax.parse([KAREL.token_index["move"]] * (limit + 1), KAREL)
+
+
+def _nested(depth: int) -> str:
+    """`depth` WHILEs, each in the body of the one before: depth + 1 brackets open at the innermost."""
+    return "DEF run m( " + "WHILE c( frontIsClear c) w( " * depth + "move " + "w) " * depth + "m)"
+
+
+def _negated(depth: int) -> str:
+    """One IF whose condition holds `depth` negations: depth + 2 brackets open at the perception."""
+    return "DEF run m( IF c( " + "not c( " * depth + "frontIsClear " + "c) " * depth + "c) i( move i) m)"
+
+
+def _repeats(depth: int) -> str:
+    return "DEF run m( " + "REPEAT R=2 r( " * depth + "move " + "r) " * depth + "m)"
+
+
+def _frames() -> int:
+    frame, count = sys._getframe(), 0
+    while frame is not None:
+        frame, count = frame.f_back, count + 1
+    return count
+
+
+def _deepest(kind: str, extra: int = 0) -> str:
+    """The deepest program of a kind within MAX_NESTING, or `extra` levels deeper."""
+    depth = syntax.MAX_NESTING + extra
+    return {"while": _nested(depth - 1), "not": _negated(depth - 2), "repeat": _repeats(depth - 1)}[kind]
+
+
+@pytest.mark.parametrize("kind", ["while", "not", "repeat"])
+def test_the_deepest_programs_allowed_are_read_far_from_the_recursion_limit(kind):
+    from plans_py.dsl.canonical import canonical, program_equal
+
+    text = _deepest(kind)
+    limit = sys.getrecursionlimit()
+    sys.setrecursionlimit(_frames() + 400)  # every walk below needs fewer frames than this
+    try:
+        program = syntax.parse(text, KAREL)
+        assert syntax.to_string(program) == text
+        assert program_equal(program, syntax.parse(text, KAREL), KAREL) and canonical(program, KAREL).length > 0
+        for budget in Budget:
+            _outcome(compile_program(program, KAREL, budget)._run, _RandomWorld(1))
+    finally:
+        sys.setrecursionlimit(limit)
+
+
+@pytest.mark.parametrize("kind", ["while", "not", "repeat", "169 whiles"])
+def test_deeper_nesting_is_refused_as_a_parse_error(kind):
+    # 169 WHILEs (6 tokens each): as deep as they go in 1024 tokens
+    text = _nested(169) if kind == "169 whiles" else _deepest(kind, extra=1)
+    assert len(text.split()) <= syntax.MAX_PROGRAM_TOKENS
+    with pytest.raises(syntax.ParseError, match=f"nested more than {syntax.MAX_NESTING} deep"):
+        syntax.parse(text, KAREL)
+
+
+def _widest(slot):
+    """The fill of a slot with every block, branch and body full, loops negated, the largest count."""
+    from plans_py.synth import sketches as sk
+
+    if isinstance(slot, sk.Actions):
+        return sk.BlockFill((0,) * slot.max_len)
+    if isinstance(slot, sk.IfSlot):
+        return sk.IfFill(0, (0,) * slot.branch_max, (1,) * slot.branch_max)
+    if isinstance(slot, sk.WhileSlot):
+        return sk.WhileFill(0, True, (0,) * slot.body_max)
+    if isinstance(slot, sk.NestedWhileSlot):
+        return sk.NestedWhileFill(0, True, tuple(map(_widest, slot.body)))
+    if isinstance(slot, sk.NestedIfSlot):
+        return sk.NestedIfFill(0, tuple(map(_widest, slot.then)), tuple(map(_widest, slot.orelse)))
+    return sk.RepeatFill(max(slot.counts), tuple(map(_widest, slot.body)))
+
+
+def test_every_program_the_synthesizer_can_write_is_within_the_limits():
+    """The facts MAX_PROGRAM_TOKENS rests on: the widest filling of every sketch of every profile, and
+    every surface form `--choose` may pick among (plans_py.synth.choice lists them so), parse."""
+    from plans_py.dsl.rewrites import surface_forms
+    from plans_py.synth.sketches import PROFILES, FilledSketch, to_program
+
+    longest = {}
+    for profile in PROFILES.values():
+        for env, vocab in (("karel", KAREL), ("vizdoom", VIZDOOM)):
+            for sketch in profile.ladder(env):
+                program = to_program(FilledSketch(sketch, tuple(map(_widest, sketch.slots))), vocab)
+                for form in surface_forms(program, vocab):
+                    text = syntax.to_string(form)
+                    assert syntax.to_string(syntax.parse(text, vocab)) == text
+                    longest[env] = max(longest.get(env, 0), len(text.split()))
+    assert max(longest.values()) * 2 <= syntax.MAX_PROGRAM_TOKENS, longest
+
+
+# -- plans evaluate of such programs ---------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def solved(karel_dataset, tmp_path_factory):
+    """A 3/2/1 dataset, its oracle specs and their solutions (with the meta file of `plans solve`)."""
+    from plans_py.synth.oracle import oracle_specs
+    from plans_py.synth.runner import run_solve
+
+    root = tmp_path_factory.mktemp("inputs")
+    dataset = root / "ds"
+    shutil.copytree(karel_dataset(3, 2, 1), dataset)
+    specs = root / "specs.h5"
+    oracle_specs(dataset, specs, k=3)
+    solutions = root / "sol.jsonl"
+    run_solve(specs, solutions, "z3", timeout_s=30)
+    return dataset, specs, solutions
+
+
+def _with_program(solutions: Path, out: Path, program: str) -> str:
+    """A copy of `solutions` (and its meta file) whose first line holds `program`; returns its id."""
+    records = [json.loads(line) for line in solutions.read_text().splitlines()]
+    records[0].update(status="solved", program=program)
+    out.write_text("".join(json.dumps(record) + "\n" for record in records))
+    shutil.copy(meta_path(solutions), meta_path(out))
+    return records[0]["id"]
+
+
+def test_evaluate_counts_a_program_over_the_limit_as_unparsable(solved, tmp_path):
+    dataset, _, solutions = solved
+    long = tmp_path / "long.jsonl"
+    program_id = _with_program(solutions, long, _moves(20_000))
+    results = tmp_path / "results.json"
+    result = invoke("evaluate", dataset, long, "--out", results, "--no-semantic")
+    assert result.exit_code == 0, result.output
+    row = next(r for r in json.loads(results.read_text())["programs"] if r["id"] == program_id)
+    assert row["outcome"] == "unparsable" and f"more than {syntax.MAX_PROGRAM_TOKENS} tokens" in row["message"]
+
+
+def test_evaluate_of_a_2_million_token_program_stays_small_and_quick(solved, tmp_path):
+    dataset, _, solutions = solved
+    long = tmp_path / "long.jsonl"
+    _with_program(solutions, long, _moves(2_000_000))
+    results = tmp_path / "results.json"
+    limit = 4 << 30
+    code = (f"import resource; resource.setrlimit(resource.RLIMIT_AS, ({limit}, {limit})); "
+            "from plans_py.cli import main; main()")
+    start = time.monotonic()
+    run = subprocess.run([sys.executable, "-c", code, "evaluate", str(dataset), str(long), "--out", str(results),
+                          "--no-semantic"], capture_output=True, text=True, timeout=300)
+    assert time.monotonic() - start < 120
+    assert "Traceback" not in run.stderr and run.returncode in (0, 1), run.stderr[-2000:]
+    if run.returncode == 0:
+        assert json.loads(results.read_text())["summary"]["counts"]["unparsable"] == 1
+    else:
+        assert run.stderr.strip().splitlines()[-1].startswith("Error: ")

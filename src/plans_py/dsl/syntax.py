@@ -4,10 +4,16 @@
 `karel_env/dsl/dsl_prob.py` `p_*` functions (the vocabulary supplies the
 actions, perceptions and repeat counts); `to_tokens` / `to_string` print a program back, so that
 `to_string(parse(s)) == s` for every well-formed, single-spaced program string.
+
+`parse` reads at most MAX_PROGRAM_TOKENS tokens and brackets nested at most MAX_NESTING deep, the DSL's
+limits for every program read (solver output, dataset programs): a longer or deeper one is a
+`ProgramTooLarge` parse error, found before the text is split into more tokens than the limit.
 """
 
 from __future__ import annotations
 
+import itertools
+import re
 from collections.abc import Sequence
 
 from plans_py.dsl.ast import (
@@ -25,6 +31,22 @@ from plans_py.dsl.ast import (
 )
 from plans_py.dsl.vocab import Vocabulary
 
+# The most tokens a program may have. demo2program's generators write at most 50 (Karel) and 32
+# (ViZDoom) tokens (data_info `max_program_length`), and the synthesizer writes somewhat longer ones:
+# the longest program its ladders can hold is 73 tokens (Karel `1_if_0_while` of the paper profile,
+# every block full, plans_py.synth.sketches), and `--choose` may pick a surface form of a candidate
+# (plans_py.dsl.rewrites), the longest measured 432 tokens (the nested `repeat{if}` of plans-py at R=19,
+# unfolded). 1024 is more than twice that, and small enough that reading a program costs nothing.
+MAX_PROGRAM_TOKENS = 1024
+# The most brackets (`m(`, `w(`, `r(`, `i(`, `e(`, `c(`) open at once. The generators nest at most 4
+# statements (plus `m(` and a condition's two), the synthesizer's deepest sketch 2, and a rewrite adds
+# one level at a time. Every walk over a program (this parser, the canonical form, the interpreters,
+# printing, AST equality) recurses a few Python frames per level: at 64 levels that stays hundreds of
+# frames below Python's default recursion limit of 1000. 1024 tokens alone would let about 250 REPEATs
+# nest, three parser frames each, too close to that limit.
+MAX_NESTING = 64
+_TOKEN = re.compile(r"\S+")  # what str.split() splits on, found one token at a time
+
 
 class ParseError(ValueError):
     """A program that does not follow the grammar; names the token position and what was expected."""
@@ -37,11 +59,28 @@ class ParseError(ValueError):
         super().__init__(f"token {position}: expected {expected}, found {where}")
 
 
+class ProgramTooLarge(ParseError):
+    """A program beyond the DSL's limits (MAX_PROGRAM_TOKENS, MAX_NESTING): refused unread."""
+
+    def __init__(self, position: int, problem: str) -> None:
+        self.position, self.expected, self.found = position, problem, None
+        ValueError.__init__(self, f"token {position}: {problem}")
+
+
+def _too_long() -> ProgramTooLarge:
+    return ProgramTooLarge(
+        MAX_PROGRAM_TOKENS,
+        f"the program has more than {MAX_PROGRAM_TOKENS} tokens, the most the DSL reads "
+        "(plans_py.dsl.syntax.MAX_PROGRAM_TOKENS)",
+    )
+
+
 class _Parser:
     def __init__(self, tokens: Sequence[str], vocab: Vocabulary) -> None:
         self.tokens = list(tokens)
         self.vocab = vocab
         self.pos = 0
+        self.depth = 0  # brackets open
         self.actions = set(vocab.actions)
         self.repeat_tokens = {f"R={n}": n for n in vocab.repeat_counts}
         self.statement_starts = self.actions | {"WHILE", "REPEAT", "IF", "IFELSE"}
@@ -57,11 +96,21 @@ class _Parser:
             raise ParseError(self.pos, repr(token), found)
         self.pos += 1
 
+    def open(self, opener: str) -> None:
+        self.expect(opener)
+        self.depth += 1
+        if self.depth > MAX_NESTING:
+            raise ProgramTooLarge(self.pos - 1, f"brackets nested more than {MAX_NESTING} deep, the most the DSL "
+                                  "reads (plans_py.dsl.syntax.MAX_NESTING)")
+
+    def close(self, closer: str) -> None:
+        self.expect(closer)
+        self.depth -= 1
+
     def program(self) -> Program:
-        for token in ("DEF", "run", "m("):
+        for token in ("DEF", "run"):
             self.expect(token)
-        body = self.block("m)")
-        self.expect("m)")
+        body = self.delimited("m(", "m)")
         if self.peek() is not None:
             raise ParseError(self.pos, "end of program", self.peek())
         return Program(body)
@@ -104,15 +153,15 @@ class _Parser:
         raise ParseError(self.pos, "a statement (action, WHILE, REPEAT, IF or IFELSE)", token)
 
     def delimited(self, opener: str, closer: str) -> Block:
-        self.expect(opener)
+        self.open(opener)
         body = self.block(closer)
-        self.expect(closer)
+        self.close(closer)
         return body
 
     def paren_cond(self) -> Cond:
-        self.expect("c(")
+        self.open("c(")
         cond = self.cond()
-        self.expect("c)")
+        self.close("c)")
         return cond
 
     def cond(self) -> Cond:
@@ -127,9 +176,15 @@ class _Parser:
 
 
 def tokenize(program: str | Sequence[str] | Sequence[int], vocab: Vocabulary) -> list[str]:
-    """Token strings of a program given as text, token strings or token ids."""
+    """Token strings of a program given as text, token strings or token ids; `ProgramTooLarge` beyond
+    MAX_PROGRAM_TOKENS, found without splitting more of a text than that."""
     if isinstance(program, str):
-        return program.split()
+        tokens = [match.group() for match in itertools.islice(_TOKEN.finditer(program), MAX_PROGRAM_TOKENS + 1)]
+        if len(tokens) > MAX_PROGRAM_TOKENS:
+            raise _too_long()
+        return tokens
+    if len(program) > MAX_PROGRAM_TOKENS:
+        raise _too_long()
     tokens: list[str] = []
     for position, item in enumerate(program):
         if isinstance(item, str):

@@ -150,7 +150,11 @@ def evaluate_solutions(
     check_ids(dataset, solutions, split)
     results = []
     for done, solution in enumerate(solutions.solutions, start=1):
-        results.append(evaluate_solution(solution, dataset.record(solution.id), dataset.vocab, semantic))
+        try:
+            results.append(evaluate_solution(solution, dataset.record(solution.id), dataset.vocab, semantic))
+        except ParseError as error:  # the solution's own program is an outcome: this is the ground truth's
+            raise DatasetError(f"{dataset.path}: group {solution.id!r}: field 'program' does not parse: {error}"
+                               ) from None
         if progress:
             progress(done)
     return results
