@@ -48,7 +48,7 @@ def test_ground_truth_scores_everything(dataset_dir, tmp_path):
     path = tmp_path / "solutions.jsonl"
     write_jsonl(path, [solved(i, p) for i, p in truth.items()])
     out = tmp_path / "results.json"
-    result = CliRunner().invoke(cli, ["evaluate", str(dataset_dir), str(path), "--out", str(out)])
+    result = CliRunner().invoke(cli, ["evaluate", str(dataset_dir), str(path), "--out", str(out), "--no-dataset-check"])
     assert result.exit_code == 0, result.output
     data = json.loads(out.read_text())
     assert data["summary"]["accuracy"] == {
@@ -253,7 +253,8 @@ def test_compare_puts_results_side_by_side(dataset_dir, tmp_path):
         path = tmp_path / f"{name}.jsonl"
         write_jsonl(path, [solved(i, "DEF run m( move m)" if wrong else p, backend=name) for i, p in truth.items()])
         out = tmp_path / f"{name}.json"
-        result = runner.invoke(cli, ["evaluate", str(dataset_dir), str(path), "--out", str(out), "--no-semantic"])
+        result = runner.invoke(cli, ["evaluate", str(dataset_dir), str(path), "--out", str(out), "--no-semantic",
+                                     "--no-dataset-check"])
         assert result.exit_code == 0, result.output
         outs.append(str(out))
     result = runner.invoke(cli, ["compare", *outs])

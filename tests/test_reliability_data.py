@@ -109,9 +109,10 @@ def test_evaluate_refuses_to_write_over_its_solutions_or_specs(dataset, specs, t
     refused(invoke("evaluate", dataset, solutions, "--out", specs, "--no-semantic"), "specs file")
     assert solutions.read_text() == text and specs.read_bytes() == specs_bytes
     results = tmp_path / "results.json"
-    assert invoke("evaluate", dataset, solutions, "--out", results, "--no-semantic").exit_code == 0
+    unchecked = ("--no-semantic", "--no-dataset-check")  # hand-written: no meta file of `plans solve`
+    assert invoke("evaluate", dataset, solutions, "--out", results, *unchecked).exit_code == 0
     # Overwriting its own kind (a re-run) stays allowed.
-    assert invoke("evaluate", dataset, solutions, "--out", results, "--no-semantic").exit_code == 0
+    assert invoke("evaluate", dataset, solutions, "--out", results, *unchecked).exit_code == 0
 
 
 def test_infer_refuses_to_overwrite_results_but_replaces_specs(dataset, specs, tmp_path):

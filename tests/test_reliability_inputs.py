@@ -22,7 +22,7 @@ from plans_py.dsl import semantics, syntax
 from plans_py.dsl.semantics import MAX_FUNC_CALL, Budget, Status, _Compiler, _Context, _Stop, compile_program
 from plans_py.dsl.vocab import KAREL, VIZDOOM
 from plans_py.formats.solutions import meta_path
-from test_reliability_data import invoke  # refused with one line naming what it should
+from test_reliability_data import invoke, refused  # refused with one line naming what it should
 from test_syntax import programs
 
 # -- the interpreter: a sequence is a loop, with the recursive interpreter's counting -----------------
@@ -300,3 +300,46 @@ def test_evaluate_of_a_2_million_token_program_stays_small_and_quick(solved, tmp
         assert json.loads(results.read_text())["summary"]["counts"]["unparsable"] == 1
     else:
         assert run.stderr.strip().splitlines()[-1].startswith("Error: ")
+
+
+# -- specs, solutions and datasets that are not what they claim -------------------------------------------
+
+
+def test_evaluate_without_the_meta_file_needs_no_dataset_check(solved, tmp_path):
+    dataset, _, solutions = solved
+    bare = tmp_path / "bare.jsonl"
+    shutil.copy(solutions, bare)
+    results = tmp_path / "results.json"
+    refused(invoke("evaluate", dataset, bare, "--out", results, "--no-semantic"),
+            "bare.jsonl.meta.json", "missing", "--no-dataset-check")
+    assert not results.exists()
+    result = invoke("evaluate", dataset, bare, "--out", results, "--no-semantic", "--no-dataset-check")
+    assert result.exit_code == 0, result.output
+    assert json.loads(results.read_text())["provenance"]["dataset_check"].startswith("skipped")
+    # A meta file that records no identity (specs from before it was recorded): evaluated, with a warning.
+    meta = json.loads(meta_path(solutions).read_text())
+    meta_path(bare).write_text(json.dumps({**meta, "dataset_identity": None}))
+    result = invoke("evaluate", dataset, bare, "--out", results, "--no-semantic")
+    assert result.exit_code == 0, result.output
+    assert "warning:" in result.stderr and "dataset_identity" in result.stderr
+
+
+@pytest.mark.parametrize(("change", "words"), [
+    ({"kept_demos": [0, 0]}, ("'kept_demos'", "distinct")),
+    ({"kept_demos": [-1]}, ("'kept_demos'", ">= 0")),
+    ({"kept_demos": [0, 1, 2, 3], "num_demos": 3}, ("'kept_demos'", "4", "'num_demos' (3)")),
+    ({"num_demos": -2}, ("'num_demos'", "-2", ">= 0")),
+    ({"filter_kept": [[0], "x"]}, ("'filter_kept[1]'",)),
+    ({"ladder_step": 1.5}, ("'ladder_step'", "1.5")),
+    ({"longest_call_s": float("nan")}, ("'longest_call_s'", "nan", "finite")),
+    ({"total_solver_s": -1}, ("'total_solver_s'", "-1", ">= 0")),
+], ids=["repeated", "negative", "more-than-num-demos", "num-demos", "filter-kept", "ladder-step", "nan", "negative-s"])
+def test_evaluate_refuses_solutions_whose_bookkeeping_is_not_sane(solved, tmp_path, change, words):
+    dataset, _, solutions = solved
+    broken = tmp_path / "broken.jsonl"
+    records = [json.loads(line) for line in solutions.read_text().splitlines()]
+    records[-1].update(change)
+    broken.write_text("".join(json.dumps(record) + "\n" for record in records))
+    shutil.copy(meta_path(solutions), meta_path(broken))
+    refused(invoke("evaluate", dataset, broken, "--out", tmp_path / "r.json", "--no-semantic"),
+            f"broken.jsonl:{len(records)}", *words)

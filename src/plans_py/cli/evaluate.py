@@ -23,15 +23,20 @@ import click
               help="Action bound of the equivalence check [default: 19, the longest demonstration].")
 @click.option("--semantic-max-nodes", type=click.IntRange(1), default=None,
               help="Give up ('unknown') after this many explored branches [default: 200000].")
+@click.option("--no-dataset-check", "dataset_check", is_flag=True, flag_value=False, default=True,
+              help="Skip the check that SOLUTIONS were solved from specs of DATASET_DIR (the dataset identity "
+              "`plans solve` records in SOLUTIONS.meta.json), e.g. for a hand-made file without that meta file: "
+              "solutions of another dataset are then scored against the wrong ground truth without a word.")
 def evaluate(dataset_dir: Path, solutions: Path, out: Path, split: str, label: str | None, semantic: bool,
-             semantic_max_actions: int | None, semantic_max_nodes: int | None) -> None:
+             semantic_max_actions: int | None, semantic_max_nodes: int | None, dataset_check: bool) -> None:
     """Score SOLUTIONS (solutions.jsonl from `plans solve`) against DATASET_DIR's ground truth.
 
     A program is execution-correct when it reproduces every unseen demonstration (replayed against
     its ground-truth trace and, for Karel, run in the environment); program and sequence accuracy
     count execution-correct programs whose canonical form / tokens equal the ground truth's, as PLANS
     does. Every accuracy divides by the number of programs in SOLUTIONS, failures included.
-    See docs/evaluation.md.
+    SOLUTIONS.meta.json, written by `plans solve`, must say they were solved for DATASET_DIR
+    (or give --no-dataset-check). See docs/evaluation.md.
     """
     from plans_py.cli.common import Progress
     from plans_py.data.dataset import Dataset
@@ -53,7 +58,10 @@ def evaluate(dataset_dir: Path, solutions: Path, out: Path, split: str, label: s
     check_output(out, "results", [*dataset_files(dataset_dir), solutions, f"{solutions}.meta.json"])
     parsed = read_solutions(solutions)
     identity = dataset_identity(dataset_dir)
-    check_dataset_identity(solutions, dataset_dir, identity)
+    if dataset_check:
+        warning = check_dataset_identity(solutions, dataset_dir, identity)
+        if warning is not None:
+            click.echo(f"warning: {warning}", err=True)
     with Dataset(dataset_dir) as dataset:
         num_split = len(dataset.split(split))
         check_ids(dataset, parsed, split)  # before the progress bar, so an error is one clean line
@@ -76,6 +84,8 @@ def evaluate(dataset_dir: Path, solutions: Path, out: Path, split: str, label: s
             label=label,
             semantic={"enabled": options.enabled, "max_actions": options.max_actions,
                       "max_nodes": options.max_nodes},
+            # Only a skipped check is recorded, so that the provenance of a checked run is what it was.
+            **({} if dataset_check else {"dataset_check": "skipped (--no-dataset-check)"}),
         ),
         "summary": summarize(results, parsed, num_split),
         "programs": result_rows(results),

@@ -2,15 +2,18 @@
 
 Keys (docs/evaluation.md), in the order `plans solve` writes them: RESULT_KEYS. "status" is one of
 STATUSES, "program" a demo2program string or null. Only "id" and "status" are required by the reader
-(and "program" when the status is "solved"); the timings default to 0 when absent or null. A line
-holding an object with a "provenance" key and no "id" is the file's provenance header, kept for reports.
+(and "program" when the status is "solved"); the timings default to 0 when absent or null, and must be
+finite and >= 0. The bookkeeping fields that reports read are checked when present (not null): "num_demos",
+"ladder_step" and "filter_step" integers >= 0, "kept_demos" distinct demonstration indices >= 0 and no
+more of them than "num_demos", "filter_kept" a list of such lists. A line holding an object with a
+"provenance" key and no "id" is the file's provenance header, kept for reports.
 
 Schema version: SCHEMA. The file carries no version field today (every file written so far is version
 1, and result files must stay byte-identical); a record or header that declares a field "schema" of
 another value is refused, so a later version can be told apart by adding it.
 
 A file that cannot be read as intended fails with `SolutionsError` naming the file and line: malformed
-JSON, a value of the wrong type, an unknown status, a duplicated id, another schema. A program string
+JSON, a value of the wrong type or out of range, an unknown status, a duplicated id, another schema. A program string
 that does not parse is not a file error: it is the solver's output, counted by the evaluation as an
 "unparsable" outcome (execution-failed, as in PLANS' `solver.py`, whose test step treats a translation
 failure as a failed test; docs/evaluation.md).
@@ -19,6 +22,7 @@ failure as a failed test; docs/evaluation.md).
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -65,9 +69,46 @@ class SolutionsFile:
 def _number(value: Any, where: str, key: str) -> float:
     if value is None:
         return 0.0
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SolutionsError(f"{where}: field {key!r} must be a number of seconds or null, got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+        raise SolutionsError(f"{where}: field {key!r} must be a number of seconds (finite, >= 0) or null, "
+                             f"got {value!r}")
     return float(value)
+
+
+def _is_count(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+def _check_count(data: dict[str, Any], where: str, key: str) -> None:
+    value = data.get(key)
+    if value is not None and not _is_count(value):
+        raise SolutionsError(f"{where}: field {key!r} is {value!r}; expected an integer >= 0 or null")
+
+
+def _check_indices(value: Any, where: str, key: str) -> None:
+    if not isinstance(value, list) or not all(map(_is_count, value)) or len(set(value)) != len(value):
+        raise SolutionsError(f"{where}: field {key!r} is {value!r:.80}; expected a list of distinct demonstration "
+                             "indices >= 0")
+
+
+def _check_bookkeeping(data: dict[str, Any], where: str) -> None:
+    """The fields reports count with (kept demonstrations, ladder and filter steps), where present."""
+    for key in ("num_demos", "ladder_step", "filter_step"):
+        _check_count(data, where, key)
+    kept = data.get("kept_demos")
+    if kept is not None:
+        _check_indices(kept, where, "kept_demos")
+        num_demos = data.get("num_demos")
+        if num_demos is not None and len(kept) > num_demos:
+            raise SolutionsError(f"{where}: field 'kept_demos' lists {len(kept)} demonstrations; expected at most "
+                                 f"'num_demos' ({num_demos})")
+    steps = data.get("filter_kept")
+    if steps is not None:
+        if not isinstance(steps, list):
+            raise SolutionsError(f"{where}: field 'filter_kept' is {steps!r:.80}; expected a list of lists of "
+                                 "demonstration indices")
+        for i, step in enumerate(steps):
+            _check_indices(step, where, f"filter_kept[{i}]")
 
 
 def record_line(record: dict[str, Any]) -> str:
@@ -103,6 +144,7 @@ def _solution(data: Any, where: str, line: int) -> Solution:
         raise SolutionsError(f"{where}: field 'program' must be a program string or null, got {program!r}")
     if status == "solved" and "program" not in data:
         raise SolutionsError(f"{where}: status is 'solved' but field 'program' is missing")
+    _check_bookkeeping(data, where)
     message = data.get("message")
     return Solution(
         id=data["id"],
@@ -148,10 +190,15 @@ def read_solutions(path: str | Path) -> SolutionsFile:
 
 def recorded_dataset_identity(path: str | Path) -> str | None:
     """The identity of the dataset the solutions' specs came from, as `plans solve` recorded it in
-    `<path>.meta.json` (field 'dataset_identity'); None for files without it (older or hand-made)."""
+    `<path>.meta.json` (field 'dataset_identity'); None when the meta file records none (specs written
+    before identities were recorded). A missing meta file is a SolutionsError: without it nothing says
+    which dataset the solutions belong to."""
     meta = meta_path(path)
     if not meta.is_file():
-        return None
+        raise SolutionsError(
+            f"{meta}: missing; `plans solve` writes it beside {Path(path).name} to record which dataset the "
+            "solutions were solved for (give --no-dataset-check to evaluate without that check)"
+        )
     value = read_json_object(meta, SolutionsError, "the meta file of `plans solve`")
     identity = value.get("dataset_identity")
     if identity is not None and not isinstance(identity, str):
@@ -159,11 +206,17 @@ def recorded_dataset_identity(path: str | Path) -> str | None:
     return identity
 
 
-def check_dataset_identity(path: str | Path, dataset_dir: str | Path, identity: str) -> None:
-    """Refuse solutions whose specs were inferred from another dataset than `dataset_dir` (identity)."""
+def check_dataset_identity(path: str | Path, dataset_dir: str | Path, identity: str) -> str | None:
+    """Refuse solutions whose specs were inferred from another dataset than `dataset_dir` (identity), or
+    that have no meta file. Returns a warning when the meta file records no identity, so that the check
+    could not be made; None when it was."""
     recorded = recorded_dataset_identity(path)
-    if recorded is not None and recorded != identity:
+    if recorded is None:
+        return (f"{meta_path(path)}: records no 'dataset_identity' (specs from before it was recorded), so "
+                f"nothing checks that these solutions belong to {dataset_dir}")
+    if recorded != identity:
         raise SolutionsError(
             f"{path}.meta.json: field 'dataset_identity' ({recorded[:12]}) is not that of {dataset_dir} "
             f"({identity[:12]}): these solutions were solved from another dataset's specs"
         )
+    return None
