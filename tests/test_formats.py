@@ -26,7 +26,7 @@ def _demo(index: int, n: int) -> specs.DemoSpec:
 def test_specs_round_trip_and_refuse_another_version(tmp_path: Path) -> None:
     path = tmp_path / "specs.h5"
     written = specs.ProgramSpec("p0", (_demo(0, 3), _demo(1, 0)), dropped=2)
-    with specs.SpecsWriter(path, env="karel", k=2, source="test", num_actions=5, num_perceptions=5,
+    with specs.SpecsWriter(path, env="karel", k=4, source="test", num_actions=5, num_perceptions=5,
                            dataset_identity="abc") as writer:
         writer.write(written)
     with specs.Specs(path) as read:

@@ -14,6 +14,8 @@ import tracemalloc
 from pathlib import Path
 from unittest import mock
 
+import h5py
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -22,6 +24,7 @@ from plans_py.dsl import semantics, syntax
 from plans_py.dsl.semantics import MAX_FUNC_CALL, Budget, Status, _Compiler, _Context, _Stop, compile_program
 from plans_py.dsl.vocab import KAREL, VIZDOOM
 from plans_py.formats.solutions import meta_path
+from plans_py.formats.specs import Specs, SpecsError
 from test_reliability_data import invoke, refused  # refused with one line naming what it should
 from test_syntax import programs
 
@@ -303,6 +306,56 @@ def test_evaluate_of_a_2_million_token_program_stays_small_and_quick(solved, tmp
 
 
 # -- specs, solutions and datasets that are not what they claim -------------------------------------------
+
+
+def _specs_copy(specs: Path, tmp_path: Path) -> Path:
+    copy = tmp_path / "specs.h5"
+    shutil.copy(specs, copy)
+    return copy
+
+
+def _solve(specs: Path, tmp_path: Path, *extra):
+    out = tmp_path / "out.jsonl"
+    return invoke("solve", specs, "--backend", "z3", "--out", out, *extra), out
+
+
+@pytest.mark.parametrize(("field", "value", "words"), [
+    ("action_conf", np.nan, ("'action_conf'", "nan", "finite", "[0, 1]")),
+    ("perception_conf", np.nan, ("'perception_conf'", "nan", "[0, 1]")),
+    ("action_conf", 1.5, ("'action_conf'", "1.5", "[0, 1]")),
+    ("perception_conf", -0.25, ("'perception_conf'", "-0.25", "[0, 1]")),
+    ("demo_index", 7, ("'demo_index'", "7", "0..2", "'k'")),
+], ids=["nan-action", "nan-perception", "above-1", "below-0", "demo-index"])
+def test_solve_refuses_specs_with_values_out_of_range(solved, tmp_path, field, value, words):
+    specs = _specs_copy(solved[1], tmp_path)
+    with h5py.File(specs, "r+") as file:
+        program_id = sorted(file.keys())[0]
+        file[program_id][field][-1] = value
+    result, out = _solve(specs, tmp_path)
+    refused(result, "specs.h5", program_id, *words)
+    assert not out.exists() and not meta_path(out).exists()
+
+
+def test_specs_refuse_a_repeated_demo_index_and_a_k_below_1(solved, tmp_path):
+    specs = _specs_copy(solved[1], tmp_path)
+    with h5py.File(specs, "r+") as file:
+        program_id = sorted(file.keys())[0]
+        file[program_id]["demo_index"][1] = file[program_id]["demo_index"][0]
+    with Specs(specs) as read, pytest.raises(SpecsError, match=f"{program_id}.*'demo_index' holds 0 twice"):
+        read[program_id]
+    for k in (-1, 0):
+        with h5py.File(specs, "r+") as file:
+            file.attrs["k"] = k
+        refused(_solve(specs, tmp_path)[0], "specs.h5", "attribute 'k'", str(k), ">= 1")
+
+
+def test_solve_names_the_specs_file_and_attribute_of_an_unknown_environment(solved, tmp_path):
+    specs = _specs_copy(solved[1], tmp_path)
+    with h5py.File(specs, "r+") as file:
+        file.attrs["env"] = "doom3"
+    result, out = _solve(specs, tmp_path)
+    refused(result, "specs.h5", "attribute 'env'", "'doom3'", "karel, vizdoom")
+    assert not out.exists() and not meta_path(out).exists()
 
 
 def test_evaluate_without_the_meta_file_needs_no_dataset_check(solved, tmp_path):

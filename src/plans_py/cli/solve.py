@@ -60,11 +60,13 @@ def solve(specs: Path, out: Path | None, emit_dir: Path | None, filter_mode: str
     the programs already in --out. Provenance goes to OUT.meta.json. With --emit-sketches DIR the
     queries are written as Racket files instead, and nothing is solved.
     """
+    from plans_py.formats.specs import check_specs
     from plans_py.synth.runner import default_backend, run_solve
 
     if (out is None) == (emit_dir is None):
         both = " (not both)" if out is not None else ""
         raise click.UsageError(f"give --out (solve the programs) or --emit-sketches DIR (write their queries){both}")
+    check_specs(specs)  # every program read once, so a bad file is refused before anything is written
     if emit_dir is not None:
         _emit(specs, emit_dir, profile, FilterConfig(filter_mode, action_threshold, perception_threshold), z3_path)
         return

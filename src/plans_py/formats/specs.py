@@ -19,6 +19,12 @@ the specs were inferred from; absent in older files); one group per program id, 
 
 and the attribute `dropped` (seen demonstrations left out, e.g. no end token was produced).
 
+`Specs` refuses, naming the file, the group and the field or attribute, what the solver would otherwise
+use wrongly (docs/specs.md, "Validation"): an `env` without a vocabulary, `k` below 1, `num_actions` or
+`num_perceptions` other than the vocabulary's; in a group, a `demo_index` outside 0..k-1 or repeated,
+`dropped` outside 0..k minus the demos kept, an action id outside the vocabulary, a confidence that is
+not a finite number in [0, 1], ragged arrays that disagree with `num_actions`.
+
 Schema version: the root attribute `format`; a file of another version is refused by `Specs`.
 
 The sidecar `<specs>.summary.json` (`write_summary` / `read_summary`) holds what `plans infer` measured
@@ -47,6 +53,7 @@ FORMAT = "plans-specs/1"
 SUMMARY_FORMAT = "plans-specs-summary/1"
 SUMMARY_SUFFIX = ".summary.json"
 FIELDS = ("demo_index", "num_actions", "actions", "action_conf", "perceptions", "perception_conf")
+ROOT_ATTRIBUTES = ("env", "k", "source", "num_actions", "num_perceptions", "provenance")
 
 
 class SpecsError(ValueError):
@@ -157,25 +164,48 @@ class Specs:
             self.file = h5py.File(self.path, "r")
         except OSError as error:
             raise SpecsError(f"{self.path}: not a readable HDF5 file ({error})") from None
+        try:
+            self._read_attributes()
+        except BaseException:
+            self.file.close()  # a refused file is not left open (and locked) behind the error
+            raise
+        self.ids: list[str] = list(self.file.keys())
+
+    def _read_attributes(self) -> None:
+        """The root attributes, each checked against what the solver will do with it."""
         attrs = self.file.attrs
         if attrs.get("format") != FORMAT:
             raise SpecsError(f"{self.path}: attribute 'format' is {attrs.get('format')!r}, expected {FORMAT!r}")
+        for name in ROOT_ATTRIBUTES:
+            if name not in attrs:
+                raise SpecsError(f"{self.path}: attribute {name!r} is missing; expected {', '.join(ROOT_ATTRIBUTES)}")
         self.env = str(attrs["env"])
-        self.k = int(attrs["k"])
+        if self.env not in VOCABULARIES:
+            raise SpecsError(f"{self.path}: attribute 'env' is {self.env!r}; expected one of: "
+                             f"{', '.join(sorted(VOCABULARIES))}")
+        vocab = VOCABULARIES[self.env]
+        self.k = self._integer("k", 1, "an integer >= 1 (seen demonstrations per program)")
         self.source = str(attrs["source"])
-        self.num_actions = int(attrs["num_actions"])
-        self.num_perceptions = int(attrs["num_perceptions"])
-        # The solver indexes the environment's action list with these ids, so a count that differs
-        # from the vocabulary's would let out-of-range ids through as "valid".
-        expected = VOCABULARIES[self.env].num_actions if self.env in VOCABULARIES else None
-        if expected is not None and self.num_actions != expected:
-            raise SpecsError(
-                f"{self.path}: attribute 'num_actions' is {self.num_actions}; the {self.env} vocabulary has {expected}"
-            )
-        self.provenance = json.loads(attrs["provenance"])
+        # The solver indexes the environment's action list with these ids, and the perception vectors
+        # with those of the perceptions: a count that differs from the vocabulary's would let
+        # out-of-range ids through as "valid".
+        self.num_actions = self._integer("num_actions", vocab.num_actions, f"{vocab.num_actions} (the {self.env} "
+                                         "vocabulary's actions)", exact=True)
+        self.num_perceptions = self._integer("num_perceptions", vocab.num_perceptions, f"{vocab.num_perceptions} "
+                                             f"(the {self.env} vocabulary's perceptions)", exact=True)
+        try:
+            self.provenance = json.loads(attrs["provenance"])
+        except (TypeError, ValueError):
+            raise SpecsError(f"{self.path}: attribute 'provenance' is not a JSON document") from None
         identity = attrs.get("dataset_identity")
         self.dataset_identity: str | None = None if identity is None else str(identity)
-        self.ids: list[str] = list(self.file.keys())
+
+    def _integer(self, name: str, minimum: int, expected: str, exact: bool = False) -> int:
+        """A root attribute that must be an integer >= minimum (== minimum when `exact`)."""
+        value = _plain(self.file.attrs[name])
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum or (exact and value != minimum):
+            raise SpecsError(f"{self.path}: attribute {name!r} is {value!r}; expected {expected}")
+        return value
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -189,12 +219,16 @@ class Specs:
                 raise SpecsError(f"{self.path}: group {program_id!r}: field {name!r} is missing")
         data = {name: group[name][()] for name in FIELDS}
         _check_group_shapes(f"{self.path}: group {program_id!r}", data, self.num_perceptions)
+        where = f"{self.path}: group {program_id!r}"
         bad = (data["actions"] < 0) | (data["actions"] >= self.num_actions)
         if bad.any():
             raise SpecsError(
-                f"{self.path}: group {program_id!r}: field 'actions' holds action id {int(data['actions'][bad][0])}; "
+                f"{where}: field 'actions' holds action id {int(data['actions'][bad][0])}; "
                 f"expected 0..{self.num_actions - 1} (attribute 'num_actions')"
             )
+        dropped = _check_demo_indices(where, data["demo_index"], group.attrs.get("dropped", 0), self.k)
+        for name in ("action_conf", "perception_conf"):
+            _check_confidences(where, name, data[name])
         demos = []
         a = s = 0
         for index, n in zip(data["demo_index"].tolist(), data["num_actions"].tolist(), strict=True):
@@ -208,7 +242,7 @@ class Specs:
             a, s = a + n, s + n + 1
         if a != len(data["actions"]) or s != len(data["perceptions"]):
             raise SpecsError(f"{self.path}: group {program_id!r}: array lengths disagree with num_actions")
-        return ProgramSpec(program_id, tuple(demos), int(group.attrs.get("dropped", 0)))
+        return ProgramSpec(program_id, tuple(demos), dropped)
 
     def __iter__(self) -> Iterator[ProgramSpec]:
         for program_id in self.ids:
@@ -222,6 +256,15 @@ class Specs:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def check_specs(path: str | Path) -> str:
+    """Read every program of a specs file, so that a command refuses a bad file before it writes
+    anything (SpecsError names the first problem); returns the file's environment."""
+    with Specs(path) as specs:
+        for _ in specs:
+            pass
+        return specs.env
 
 
 def _check_group_shapes(where: str, data: dict[str, np.ndarray], num_perceptions: int) -> None:
@@ -241,6 +284,41 @@ def _check_group_shapes(where: str, data: dict[str, np.ndarray], num_perceptions
                 f"{where}: field {name!r} has shape {list(data[name].shape)}, expected {list(shape)} "
                 f"({demos} demos with {total} actions in all)"
             )
+
+
+def _check_demo_indices(where: str, demo_index: np.ndarray, dropped: object, k: int) -> int:
+    """Each entry is a distinct seen demonstration 0..k-1, and with the dropped ones at most k; returns
+    `dropped` as an int. The indices are recorded in the solutions (`kept_demos`) and index the dataset."""
+    if demo_index.dtype.kind not in "iu":
+        raise SpecsError(f"{where}: field 'demo_index' holds {demo_index.dtype} values; expected integers 0..{k - 1}")
+    outside = np.flatnonzero((demo_index < 0) | (demo_index >= k))
+    if len(outside):
+        raise SpecsError(f"{where}: field 'demo_index' holds {int(demo_index[outside[0]])}; expected 0..{k - 1} "
+                         "(attribute 'k': seen demonstrations per program)")
+    values, counts = np.unique(demo_index, return_counts=True)
+    if (counts > 1).any():
+        raise SpecsError(f"{where}: field 'demo_index' holds {int(values[counts > 1][0])} twice; expected each "
+                         "seen demonstration at most once")
+    room, dropped = k - len(demo_index), _plain(dropped)
+    if isinstance(dropped, bool) or not isinstance(dropped, int) or not 0 <= dropped <= room:
+        raise SpecsError(f"{where}: attribute 'dropped' is {dropped!r}; expected 0..{room} (attribute 'k' = {k} "
+                         f"minus the {len(demo_index)} demos stored)")
+    return dropped
+
+
+def _plain(value: object) -> object:
+    """An HDF5 attribute as a Python value (numpy scalars unwrapped), for checks and messages alike."""
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def _check_confidences(where: str, name: str, values: np.ndarray) -> None:
+    """Confidences are probabilities: a NaN would pass no filter threshold and silently drop its demo."""
+    if values.dtype.kind != "f":
+        raise SpecsError(f"{where}: field {name!r} holds {values.dtype} values; expected finite numbers in [0, 1]")
+    bad = np.flatnonzero(~(np.isfinite(values) & (values >= 0) & (values <= 1)))
+    if len(bad):
+        raise SpecsError(f"{where}: field {name!r} holds {float(values.flat[bad[0]])!r}; expected finite numbers "
+                         "in [0, 1] (confidences)")
 
 
 def exact_demo_spec(demo_index: int, actions: Sequence[int], perceptions: np.ndarray) -> DemoSpec:
