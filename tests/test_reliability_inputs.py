@@ -20,6 +20,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from plans_py.data.dataset import Dataset, DatasetError
 from plans_py.dsl import semantics, syntax
 from plans_py.dsl.semantics import MAX_FUNC_CALL, Budget, Status, _Compiler, _Context, _Stop, compile_program
 from plans_py.dsl.vocab import KAREL, VIZDOOM
@@ -396,3 +397,18 @@ def test_evaluate_refuses_solutions_whose_bookkeeping_is_not_sane(solved, tmp_pa
     shutil.copy(meta_path(solutions), meta_path(broken))
     refused(invoke("evaluate", dataset, broken, "--out", tmp_path / "r.json", "--no-semantic"),
             f"broken.jsonl:{len(records)}", *words)
+
+
+@pytest.mark.parametrize(("field", "value"), [("a_h_len", 32767), ("test_a_h_len", -1)])
+def test_a_length_field_beyond_its_array_is_refused(solved, tmp_path, field, value):
+    dataset = tmp_path / "ds"
+    shutil.copytree(solved[0], dataset)
+    with Dataset(dataset) as data:
+        program_id = data.split("test")[0]
+    with h5py.File(dataset / "data.hdf5", "r+") as file:
+        width = file[program_id][field.replace("_len", "")].shape[1]
+        file[program_id][field][0] = value
+    with Dataset(dataset) as data, pytest.raises(DatasetError) as error:
+        data.record(program_id)
+    for word in ("data.hdf5", program_id, f"field {field!r} is {value} for demo 0", f"expected 0..{width}"):
+        assert word in str(error.value), str(error.value)

@@ -2,8 +2,9 @@
 formats/dataset.py), ours or published.
 
 Reading is tolerant where the original was sloppy (float64 or bool `per`, int16 frames, bytes
-strings, h5py-2 style scalars) and strict where it matters: a missing group or field, a wrong shape
-or a vocabulary of the wrong size fails with `DatasetError` naming the file, group and field.
+strings, h5py-2 style scalars) and strict where it matters: a missing group or field, a wrong shape,
+a `*_len` count outside 0..the length of its array, or a vocabulary of the wrong size fails with
+`DatasetError` naming the file, group and field.
 """
 
 from __future__ import annotations
@@ -186,11 +187,14 @@ class Dataset:
             raise DatasetError(
                 f"{where}: field '{prefix}a_h' has shape {list(actions.shape)}, expected [{expected}, >= {longest - 1}]"
             )
-        if perceptions.shape[:1] != (expected,) or perceptions.shape[-1] != self.vocab.num_perceptions:
+        per_field = f"{prefix}{self.layout.perception_field}"
+        if (perceptions.ndim != 3 or perceptions.shape[0] != expected or perceptions.shape[1] < longest
+                or perceptions.shape[2] != self.vocab.num_perceptions):
             raise DatasetError(
-                f"{where}: field '{prefix}{self.layout.perception_field}' has shape {list(perceptions.shape)}, "
-                f"expected [{expected}, T, {self.vocab.num_perceptions}]"
+                f"{where}: field '{per_field}' has shape {list(perceptions.shape)}, "
+                f"expected [{expected}, >= {longest}, {self.vocab.num_perceptions}]"
             )
+        self._check_counts(program_id, prefix, lengths, actions)
         if (actions >= self.vocab.num_actions).any() or (actions < 0).any():
             raise DatasetError(f"{where}: field '{prefix}a_h' holds action ids outside 0..{self.vocab.num_actions - 1}")
         states = self.field(program_id, f"{prefix}s_h") if with_states else np.zeros((expected, 0))
@@ -199,6 +203,29 @@ class Dataset:
                 f"{where}: field '{prefix}s_h' has shape {list(states.shape)}, expected [{expected}, >= {longest}, ...]"
             )
         return DemoSet(states, lengths, actions, perceptions)
+
+    def _check_counts(self, program_id: str, prefix: str, lengths: np.ndarray, actions: np.ndarray) -> None:
+        """Every `*_len` field of a demo set counts within 0..the length of its array: `s_h_len` the frames
+        of `s_h`, `a_h_len` the actions of `a_h`, `vizdoom_init_pos_len` the positions per kind of
+        `vizdoom_init_pos`. This reader takes the lengths from `s_h_len`; demo2program's loaders read
+        `a_h_len` too, so a file where it overruns its array is refused as well."""
+        group = self.file[program_id]
+        where = f"{self.path}: group {program_id!r}"
+        states = group.get(f"{prefix}s_h")
+        if isinstance(states, h5py.Dataset) and states.ndim >= 2:
+            _check_within(where, f"{prefix}s_h_len", lengths, states.shape[1], f"{prefix}s_h")
+        name = f"{prefix}a_h_len"
+        if name in group:
+            counts = _integer_array(where, name, group[name][()])
+            if counts.shape != lengths.shape:
+                raise DatasetError(
+                    f"{where}: field {name!r} has shape {list(counts.shape)}, expected {list(lengths.shape)}"
+                )
+            _check_within(where, name, counts, actions.shape[1], f"{prefix}a_h")
+        name, positions = f"{prefix}vizdoom_init_pos_len", group.get(f"{prefix}vizdoom_init_pos")
+        if name in group and isinstance(positions, h5py.Dataset) and positions.ndim >= 3:
+            counts = _integer_array(where, name, group[name][()])
+            _check_within(where, name, counts, positions.shape[2], f"{prefix}vizdoom_init_pos")
 
     def program_tokens(self, program_id: str) -> list[int]:
         tokens = _integer_array(f"{self.path}: group {program_id!r}", "program", self.field(program_id, "program"))
@@ -244,6 +271,15 @@ def _check_demo_lengths(where: str, name: str, lengths: np.ndarray) -> None:
     if len(short):
         first = int(short[0])
         raise DatasetError(f"{where}: field {name!r} is {int(lengths[first])} for demo {first}; expected >= 1")
+
+
+def _check_within(where: str, name: str, counts: np.ndarray, capacity: int, array: str) -> None:
+    """Counts of a `*_len` field (one row per demo) lie in 0..capacity, the length of field `array`."""
+    outside = np.argwhere((counts < 0) | (counts > capacity))
+    if len(outside):
+        demo = int(outside[0][0]) if counts.ndim else 0
+        raise DatasetError(f"{where}: field {name!r} is {int(counts[tuple(outside[0])])} for demo {demo}; "
+                           f"expected 0..{capacity} (the length of field {array!r})")
 
 
 def _integer_array(where: str, name: str, value: object) -> np.ndarray:
