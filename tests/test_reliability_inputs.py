@@ -412,3 +412,10 @@ def test_a_length_field_beyond_its_array_is_refused(solved, tmp_path, field, val
         data.record(program_id)
     for word in ("data.hdf5", program_id, f"field {field!r} is {value} for demo 0", f"expected 0..{width}"):
         assert word in str(error.value), str(error.value)
+
+
+# -- results and priors -----------------------------------------------------------------------------------
+
+
+def test_compare_names_a_file_that_is_not_a_results_json(solved, tmp_path):
+    refused(invoke("compare", solved[1]), "specs.h5", "results.json", "plans evaluate")

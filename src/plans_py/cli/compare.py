@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
@@ -14,14 +13,7 @@ def compare(results: tuple[Path, ...]) -> None:
     """Print the accuracies, outcome counts and timings of RESULTS (files from `plans evaluate`)
     in one table, one column each, labelled by `--label` or by their solver setup."""
     from plans_py.evaluate.report import format_comparison
+    from plans_py.formats.results import read_results
 
-    loaded = []
-    for path in results:
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as error:
-            raise ValueError(f"{path}: not valid JSON ({error.msg} at line {error.lineno})") from None
-        if not isinstance(data, dict) or "summary" not in data or "provenance" not in data:
-            raise ValueError(f"{path}: not a results file of `plans evaluate` (needs 'summary' and 'provenance')")
-        loaded.append(data)
+    loaded = [read_results(path) for path in results]
     click.echo(format_comparison(loaded, list(results)))

@@ -38,11 +38,12 @@ def read_results(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise ResultsError(f"{path}: no such results file (written by `plans evaluate`)")
-    value = read_json_object(path, ResultsError, "the results of `plans evaluate`")
+    value = read_json_object(path, ResultsError, "a results.json written by `plans evaluate`")
     check_version(value, path, "schema", SCHEMA, ResultsError)
     for key in KEYS:
         if key not in value:
-            raise ResultsError(f"{path}: field {key!r} is missing; expected {', '.join(KEYS)}")
+            raise ResultsError(f"{path}: field {key!r} is missing; expected a results.json written by `plans evaluate` "
+                               f"({', '.join(KEYS)})")
     if not isinstance(value["summary"], dict) or not isinstance(value["programs"], list):
         raise ResultsError(f"{path}: field 'summary' must be an object and 'programs' a list")
     return value
