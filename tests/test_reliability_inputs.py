@@ -419,3 +419,15 @@ def test_a_length_field_beyond_its_array_is_refused(solved, tmp_path, field, val
 
 def test_compare_names_a_file_that_is_not_a_results_json(solved, tmp_path):
     refused(invoke("compare", solved[1]), "specs.h5", "results.json", "plans evaluate")
+
+
+def test_solve_refuses_a_prior_of_another_environment_before_writing_anything(solved, tmp_path):
+    from plans_py.formats.prior import write_prior
+    from plans_py.synth.prior import fit
+
+    train = [syntax.parse(text, VIZDOOM) for text in ("DEF run m( ATTACK m)", "DEF run m( MOVE_LEFT ATTACK m)")]
+    prior = tmp_path / "vizdoom-prior.json"
+    write_prior(prior, fit(train, VIZDOOM).to_file({}, {"env": "vizdoom"}, {}))
+    result, out = _solve(solved[1], tmp_path, "--profile", "plans-py", "--choose", "prior", "--prior", prior)
+    refused(result, "vizdoom-prior.json", "'vizdoom'", "specs.h5", "karel")
+    assert not out.exists() and not meta_path(out).exists()

@@ -61,6 +61,7 @@ def solve(specs: Path, out: Path | None, emit_dir: Path | None, filter_mode: str
     queries are written as Racket files instead, and nothing is solved.
     """
     from plans_py.formats.specs import check_specs
+    from plans_py.synth.prior import check_applies
     from plans_py.synth.runner import default_backend, run_solve
 
     if (out is None) == (emit_dir is None):
@@ -70,6 +71,8 @@ def solve(specs: Path, out: Path | None, emit_dir: Path | None, filter_mode: str
     if emit_dir is not None:
         _emit(specs, emit_dir, profile, FilterConfig(filter_mode, action_threshold, perception_threshold), z3_path)
         return
+    if prior_path is not None:
+        check_applies(prior_path, specs)  # before --out and its meta file exist
     if backend is None:
         backend, why = default_backend()
         choice = f"default: {backend} ({why})"

@@ -236,6 +236,22 @@ class ProgramPrior(PriorModel):
         return cls(stored.kind, stored.env, stored.discount, stored.tables)
 
 
+def check_applies(prior_path: str | Path, specs_path: str | Path) -> None:
+    """Refuse a prior learned from another environment's programs than the specs it is to rank programs
+    for: its tables hold that environment's tokens, so the first program scored would fail. Meant to run
+    before anything is written."""
+    from plans_py.formats.specs import Specs
+
+    env = read_prior(prior_path).model.env
+    with Specs(specs_path) as specs:
+        specs_env = specs.env
+    if env != specs_env:
+        raise PriorError(
+            f"{prior_path}: field 'model.env' is {env!r}, but {specs_path} holds {specs_env} specs (attribute "
+            f"'env'); expected a prior made by `plans prior` from a {specs_env} dataset"
+        )
+
+
 def layout_problem(kind: str, env: str, discount: float, tables: tuple[EventCounts, ...]) -> str | None:
     """Why these are not the parts of a model of ours (naming the field), or None if they are."""
     if kind not in KINDS:
