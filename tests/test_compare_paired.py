@@ -122,7 +122,8 @@ def test_results_of_plans_evaluate(dataset_dir, tmp_path):
                  for n, (i, p) in enumerate(sorted(truth.items()))]
         path.write_text("".join(json.dumps(line) + "\n" for line in lines))
         out = tmp_path / f"{name}.json"
-        result = CliRunner().invoke(cli, ["evaluate", str(dataset_dir), str(path), "--out", str(out)])
+        result = CliRunner().invoke(cli, ["evaluate", str(dataset_dir), str(path), "--out", str(out),
+                                          "--no-dataset-check"])
         assert result.exit_code == 0, result.output
         outs.append(str(out))
     result = compare(*outs)

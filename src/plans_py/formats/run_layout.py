@@ -15,6 +15,9 @@
     results/RUN.json                 plans evaluate
     results.json, report.md, plots/  the report
 
+A published copy (docs/results/NAME, `make readme-results`) holds the report's files and, per run of its
+cells, solutions/RUN.jsonl.gz and outcomes/RUN.jsonl.gz (reproduce/outcomes.py), but no results/.
+
 Schema version: LAYOUT, recorded nowhere yet (a run directory is recognised by its stages.json); the
 layout is version 1 as long as these paths do not change.
 """
@@ -82,6 +85,22 @@ class RunLayout:
 
     def results(self, run: str) -> Path:
         return self.root / "results" / f"{run}.json"
+
+    @property
+    def results_dir(self) -> Path:
+        """Present in a run directory, absent from a published copy."""
+        return self.root / "results"
+
+    def published_solutions(self, run: str) -> Path:
+        return self.root / "solutions" / f"{run}.jsonl.gz"
+
+    def published_outcomes(self, run: str) -> Path:
+        return self.root / "outcomes" / f"{run}.jsonl.gz"
+
+    @property
+    def published_folders(self) -> tuple[Path, Path]:
+        """The folders of a published copy's per-program files."""
+        return self.root / "solutions", self.root / "outcomes"
 
     @property
     def report_results(self) -> Path:

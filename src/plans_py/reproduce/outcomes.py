@@ -57,11 +57,11 @@ def run_names(cell: dict[str, Any]) -> list[str]:
 
 
 def published_solutions(target: Path, run: str) -> Path:
-    return target / "solutions" / f"{run}.jsonl.gz"
+    return RunLayout(target).published_solutions(run)
 
 
 def published_outcomes(target: Path, run: str) -> Path:
-    return target / "outcomes" / f"{run}.jsonl.gz"
+    return RunLayout(target).published_outcomes(run)
 
 
 def write_outcomes(run_dir: Path, target: Path) -> list[Path]:

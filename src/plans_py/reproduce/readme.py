@@ -107,12 +107,13 @@ def publish(run_dir: Path, docs: Path) -> Path:
         shutil.copy2(plot, copy.plots / plot.name)
     # Each cell's solutions and per-program outcomes, so that a reader can recompute every number: made
     # from a run directory's per-run results, or copied from a published copy that has them.
-    if (run_dir / "results").is_dir():
+    if source.results_dir.is_dir():
         write_outcomes(run_dir, target)
-    for folder in ("solutions", "outcomes"):
-        if (run_dir / folder).is_dir() and not (run_dir / "results").is_dir():
-            shutil.rmtree(target / folder, ignore_errors=True)
-            shutil.copytree(run_dir / folder, target / folder)
+    else:
+        for folder, published_folder in zip(source.published_folders, copy.published_folders, strict=True):
+            if folder.is_dir():
+                shutil.rmtree(published_folder, ignore_errors=True)
+                shutil.copytree(folder, published_folder)
     return target
 
 
