@@ -14,9 +14,10 @@ when its confidence was <= the threshold (`filter_action_threshold` / `filter_pe
 PLANS' solver code, `solver.py` / `solver_input_generator.py`), so a demo exactly at 0.98 was lost.
 We follow the paper (keep at equality); `FilterConfig.keep_at_threshold=False` gives the original.
 
-The thresholds and proportions live here and nowhere else; every environment accepts every mode
-(the original's `Solver.__init__`, PLANS' `solver.py`, set every Karel threshold to 0 whatever the mode,
-and Karel + dynamic asked `np.argpartition` for an out-of-range index and crashed).
+The thresholds and proportions are read from their record (plans_py.tunables) and nowhere else;
+every environment accepts every mode (the original's `Solver.__init__`, PLANS' `solver.py`, set every
+Karel threshold to 0 whatever the mode, and Karel + dynamic asked `np.argpartition` for an out-of-range
+index and crashed).
 """
 
 from __future__ import annotations
@@ -26,12 +27,14 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 from plans_py.formats.specs import DemoSpec
+from plans_py.tunables import value
 
 FILTER_MODES = ("none", "static", "dynamic")
 
-ACTION_THRESHOLD = 0.98  # epsilon_a, paper Algorithms 1 and 2
-PERCEPTION_THRESHOLD = 0.9  # epsilon_p, paper Algorithm 1
-PROPORTIONS = (1.0, 0.95, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1)  # paper Algorithm 2
+# The paper's values, recorded with the other tunables (plans_py.tunables).
+ACTION_THRESHOLD = value("filter.action_threshold")  # epsilon_a, paper Algorithms 1 and 2
+PERCEPTION_THRESHOLD = value("filter.perception_threshold")  # epsilon_p, paper Algorithm 1
+PROPORTIONS = value("filter.proportions")  # paper Algorithm 2
 
 
 @dataclass(frozen=True)
@@ -40,7 +43,7 @@ class FilterConfig:
     action_threshold: float = ACTION_THRESHOLD
     perception_threshold: float = PERCEPTION_THRESHOLD
     proportions: tuple[float, ...] = PROPORTIONS
-    keep_at_threshold: bool = True
+    keep_at_threshold: bool = value("filter.keep_at_threshold")
 
     def __post_init__(self) -> None:
         if self.mode not in FILTER_MODES:

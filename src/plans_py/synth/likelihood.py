@@ -40,8 +40,9 @@ from plans_py.dsl.ast import Program
 from plans_py.dsl.semantics import Budget, compile_program
 from plans_py.dsl.vocab import KAREL, Vocabulary
 from plans_py.envs.karel import KarelState, KarelWorld
+from plans_py.tunables import value
 
-WORLDS = 500  # initial worlds q is estimated on: a standard error of about 0.02 on q
+WORLDS = value("choose.likelihood_worlds")  # initial worlds q is estimated on: a standard error of about 0.02 on q
 WORLD_SEED = 2020  # any fixed seed: the draws only need to be the same for every candidate
 ENVIRONMENTS = ("karel",)  # the vocabularies whose generator's acceptance rule is modelled here
 # A kept demo has min_demo_length to max_demo_length states, the initial one included: one action fewer.

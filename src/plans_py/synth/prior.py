@@ -39,11 +39,13 @@ from plans_py.dsl.ast import Action, Block, Cond, If, IfElse, Not, Program, Repe
 from plans_py.dsl.syntax import ParseError, parse, to_ids, to_tokens
 from plans_py.dsl.vocab import VOCABULARIES, Vocabulary
 from plans_py.formats.prior import CONTEXT_SEPARATOR, EventCounts, PriorError, PriorFile, PriorModel, read_prior
+from plans_py.tunables import value
 
 KINDS = ("pcfg", "ngram")
-DEFAULT_KIND = "pcfg"
-DISCOUNT = 0.75  # the usual absolute discount; the benchmark (benchmarks/prior.py) measures the model with it
-NGRAM_ORDER = 4
+# Recorded with where each was chosen in plans_py.tunables.
+DEFAULT_KIND = value("prior.kind")
+DISCOUNT = value("prior.discount")  # the usual absolute discount; benchmarks/prior.py measures the model with it
+NGRAM_ORDER = value("prior.ngram_order")
 # Context values are capped so that deep or long blocks share counts with the deepest/longest seen often.
 MAX_DEPTH = 3
 MAX_POSITION = 10

@@ -40,6 +40,7 @@ from typing import Union
 
 from plans_py.dsl.ast import Action, If, IfElse, Not, Percept, Program, Repeat, Stmt, While, base_percept
 from plans_py.dsl.vocab import Vocabulary, vocabulary
+from plans_py.tunables import value
 
 
 @dataclass(frozen=True)
@@ -229,14 +230,12 @@ class NestedBounds:
     max_cost: int  # the most control statements a sketch of the ladder holds
 
 
-# Karel's bounds cover the ground truth that the paper ladder lacks (benchmarks/nested_coverage.py lists
-# the largest action run of every shape in neither ladder) and are kept tight because a nested query
-# that is unsat, the common case, costs more the longer its blocks. ViZDoom's are its paper bounds, and
-# its ladder stops at cost 2: the ViZDoom generator writes at most two top-level statements whose bodies
-# are actions (plans_py.data.vizdoom_programs), so a third statement could only fit noise.
+# The bounds and where they were chosen are recorded in plans_py.tunables (docs/synthesizer.md, "Nested
+# sketches", gives the reasons): Karel's cover the ground truth that the paper ladder lacks and are kept
+# tight, ViZDoom's are its paper bounds and its ladder stops at cost 2.
 NESTED_BOUNDS = {
-    "karel": NestedBounds(outer=5, branch=3, inner=3, inner_branch=2, triple=3, triple_branch=2, max_cost=3),
-    "vizdoom": NestedBounds(outer=3, branch=3, inner=3, inner_branch=3, triple=3, triple_branch=3, max_cost=2),
+    env: NestedBounds(**value(f"search.nested_bounds.{env}"), max_cost=value(f"search.nested_max_cost.{env}"))
+    for env in ("karel", "vizdoom")
 }
 
 
@@ -306,16 +305,15 @@ def nested_ladder(env: str) -> tuple[Sketch, ...]:
 PAPER_KAREL_BODY_MAX = 10  # karel_synthax/constructs.rkt: B = 10
 PLANS2020_BODY_MAX = 3  # vizdoom_synthax/constructs.rkt, included for both environments: B = 3
 PLANS2020_MAX_ITERATIONS = 4  # L = 3: the body runs at most L + 1 times
-PLANS_PY_CANDIDATES = 8  # distinct programs per satisfiable ladder step (benchmarks/choice.py)
-PLANS_PY_EXTRA_COST = 1  # one more if/while than the first satisfiable step: a loop can beat its unrolling
-PLANS_PY_EXTRA_CANDIDATES = 2  # per later step: a taste of each other shape, not all its variations
-# From the widest sketch of each shape found: a loop after a longer prefix than the first satisfiable
-# step's. Chosen on the Karel validation split (benchmarks/enumeration.py; docs/synthesizer.md)
-PLANS_PY_WIDEST_CANDIDATES = 8
-# `--choose bayes`: the likelihood tempered to 0.7 and the expected execution + program accuracy
-# maximised, chosen on the Karel validation split (benchmarks/choice_sweep.py; docs/synthesizer.md).
-PLANS_PY_BAYES_LIKELIHOOD_WEIGHT = 0.7
-PLANS_PY_BAYES_METRICS = ("execution", "program")
+# The plans-py profile's settings, each read from its record (plans_py.tunables: the value, the split it
+# was chosen on and the command that chose it). The names stay for the code and tests that import them.
+PLANS_PY_CANDIDATES = value("search.candidates")
+PLANS_PY_EXTRA_COST = value("search.extra_cost")
+PLANS_PY_EXTRA_CANDIDATES = value("search.extra_candidates")
+PLANS_PY_WIDEST_CANDIDATES = value("search.widest_candidates")
+PLANS_PY_LIKELIHOOD_WEIGHT = value("choose.likelihood_weight")
+PLANS_PY_BAYES_LIKELIHOOD_WEIGHT = value("choose.bayes.likelihood_weight")
+PLANS_PY_BAYES_METRICS = value("choose.bayes.metrics")
 
 PROFILES: dict[str, Profile] = {
     "paper": Profile(
@@ -331,7 +329,8 @@ PROFILES: dict[str, Profile] = {
         "plans-py", {"karel": karel_ladder(PAPER_KAREL_BODY_MAX), "vizdoom": vizdoom_ladder(3)},
         max_iterations=None, verify_with_dsl=True, candidates=PLANS_PY_CANDIDATES, extra_cost=PLANS_PY_EXTRA_COST,
         extra_candidates=PLANS_PY_EXTRA_CANDIDATES, widest_candidates=PLANS_PY_WIDEST_CANDIDATES,
-        bayes_likelihood_weight=PLANS_PY_BAYES_LIKELIHOOD_WEIGHT, bayes_metrics=PLANS_PY_BAYES_METRICS,
+        likelihood_weight=PLANS_PY_LIKELIHOOD_WEIGHT, bayes_likelihood_weight=PLANS_PY_BAYES_LIKELIHOOD_WEIGHT,
+        bayes_metrics=PLANS_PY_BAYES_METRICS,
         fallback={env: nested_ladder(env) for env in NESTED_BOUNDS},
     ),
 }
