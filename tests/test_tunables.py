@@ -10,6 +10,7 @@ grow unnoticed. Redraw the tables with
 
 from __future__ import annotations
 
+import inspect
 import sys
 import tomllib
 from pathlib import Path
@@ -17,6 +18,8 @@ from pathlib import Path
 import pytest
 
 from plans_py import tunables
+from plans_py.dsl import rewrites
+from plans_py.neural import model
 from plans_py.synth import filtering, likelihood, prior, sketches
 from plans_py.tunables import NOT_TUNABLE, TUNABLES, saw_test, table, value
 
@@ -63,6 +66,7 @@ SAW_TEST = {
     "search.nested_bounds.karel": "test",
     "infer.tta": "test",
     "train.arch.karel": "test",
+    "neural.aligned_max_layer_features": "val and test",
     "search.widest_candidates": "test, then val",
     "choose.vote": "test, then val",
     "choose.bayes.likelihood_weight": "test, then val",
@@ -116,6 +120,17 @@ def test_the_modules_read_the_record():
         "prior.ngram_order": prior.NGRAM_ORDER,
         "prior.discount": prior.DISCOUNT,
         "choose.likelihood_worlds": likelihood.WORLDS,
+        "choose.surface_forms_limit": inspect.signature(rewrites.surface_forms).parameters["limit"].default,
+        "choose.explore_factor": rewrites.EXPLORE_FACTOR,
+        "prior.max_depth": prior.MAX_DEPTH,
+        "prior.max_position": prior.MAX_POSITION,
+        "neural.aligned_max_layer_features": model.ALIGNED_MAX_LAYER_FEATURES,
+        "neural.aligned_hidden": model.ALIGNED_HIDDEN,
+        "neural.paired_channels": model.PAIRED_CHANNELS,
+        "neural.pair_channels": model.PAIR_CHANNELS,
+        "neural.pair_pool": model.PAIR_POOL,
+        "neural.center_crop": model.CENTER_CROP,
+        "neural.center_channels": model.CENTER_CHANNELS,
     }
     for name, in_code in used.items():
         assert in_code == value(name), f"{name}: the code uses {in_code!r}, the record says {value(name)!r}"

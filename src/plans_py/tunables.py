@@ -296,6 +296,22 @@ TUNABLES: tuple[Tunable, ...] = (
         "synth", "plans_py.synth.likelihood.WORLDS",
     ),
     Tunable(
+        "choose.surface_forms_limit", 64, "not recorded", "not recorded",
+        "docs/synthesizer.md, \"How often the ground truth comes back\"",
+        "forms listed per candidate for `--choose`; PYTHONPATH=src python benchmarks/rewrites.py --karel 3000 "
+        "--vizdoom 2000 measures limits 16, 64 and 256 on programs drawn from the generators (no val or test "
+        "split), and no choice among them is written down",
+        "synth", "plans_py.dsl.rewrites.surface_forms(limit=64), as plans_py.synth.choice calls it (the dsl "
+        "layer imports nothing, so the default is checked against the record rather than read from it)",
+        rechoose="PYTHONPATH=src python benchmarks/rewrites.py --karel 3000 --vizdoom 2000 (generated programs, "
+                 "not a split)",
+    ),
+    Tunable(
+        "choose.explore_factor", 20, "not recorded", "not recorded", "docs/synthesizer.md, \"How `limit` cuts\"",
+        "the surface-form search stops after this many times `limit` generated forms: a bound on the work",
+        "synth", "plans_py.dsl.rewrites.EXPLORE_FACTOR (checked against the record, as the limit)",
+    ),
+    Tunable(
         "prior.kind", "pcfg", "val and test", _PRIOR + " [--split val] (both splits shown)", _PRIOR_DOC,
         "the program prior's model: the pcfg had the best held-out likelihood and choice accuracy of the "
         "models on both splits of karel-quick's data",
@@ -315,6 +331,17 @@ TUNABLES: tuple[Tunable, ...] = (
         "synth", "plans_py.synth.prior.DISCOUNT",
         rechoose="no benchmark varies the discount today",
     ),
+    Tunable(
+        "prior.max_depth", 3, "not recorded", "not recorded", _PRIOR_DOC,
+        "the pcfg's nesting-depth context is capped here, so that deep blocks share counts with the "
+        "deepest seen often (the reason given)",
+        "synth", "plans_py.synth.prior.MAX_DEPTH",
+    ),
+    Tunable(
+        "prior.max_position", 10, "not recorded", "not recorded", _PRIOR_DOC,
+        "the pcfg's position-in-block context is capped here, for the same reason",
+        "synth", "plans_py.synth.prior.MAX_POSITION",
+    ),
     # -- inference ------------------------------------------------------------------------------------------
     Tunable(
         "infer.tta", "mirror", "test",
@@ -327,6 +354,51 @@ TUNABLES: tuple[Tunable, ...] = (
         rechoose="python benchmarks/tta.py runs/vizdoom-ifelse-medium/dataset "
                  "runs/vizdoom-ifelse-medium/models/seed_0 OUT --k 25 " + _VAL,
         configs=VIZDOOM_MEDIUM, key="infer.tta",
+    ),
+    Tunable(
+        "neural.aligned_max_layer_features", 1024, "val and test", "not recorded (the quick configuration, "
+        "4,000 steps, last layer only; then all layers at 1,500 steps)",
+        "docs/neural.md, \"Architecture `aligned` (ours)\"",
+        "the heads read every CNN layer at most this wide, and the last; with the last layer only the quick "
+        "configuration gave 87.7 % exact test demos (30.5 % exact programs), with all layers the val "
+        "exact-demo fraction at 1,500 steps (88.5 %) already beat that run's at 4,000: both splits quoted",
+        "neural", "plans_py.neural.model.ALIGNED_MAX_LAYER_FEATURES",
+        rechoose="needs an option for the layers read; then " + "python benchmarks/aligned_variants.py "
+                 "/tmp/d5k OUT --threads 1 VARIANT " + _VAL,
+    ),
+    Tunable(
+        "neural.aligned_hidden", 256, "not recorded", "not recorded",
+        "docs/neural.md, \"Architecture `aligned` (ours)\"",
+        "width of the `aligned` and `paired` heads' hidden layer", "neural", "plans_py.neural.model.ALIGNED_HIDDEN",
+    ),
+    Tunable(
+        "neural.paired_channels", {"karel": (32, 64, 96), "vizdoom": (16, 32, 48, 64, 64)}, "not recorded",
+        "not recorded", "docs/neural.md, \"Architecture `paired` (ours, for ViZDoom's first-person frames)\"",
+        "the `paired` frame CNN's widths (a little wider than the paper's)",
+        "neural", "plans_py.neural.model.PAIRED_CHANNELS",
+    ),
+    Tunable(
+        "neural.pair_channels", {"karel": (32, 64, 96), "vizdoom": (16, 32, 48, 64)}, "not recorded",
+        "not recorded", "docs/neural.md, \"Architecture `paired` (ours, for ViZDoom's first-person frames)\"",
+        "the widths of the CNN over stacked frame pairs", "neural", "plans_py.neural.model.PAIR_CHANNELS",
+    ),
+    Tunable(
+        "neural.pair_pool", {"karel": 1, "vizdoom": 2}, "not recorded", "not recorded",
+        "docs/neural.md, \"Architecture `paired` (ours, for ViZDoom's first-person frames)\"",
+        "the pair CNN reads ViZDoom at half resolution; the reason given: motion is a whole-view change, and "
+        "it costs a quarter of a frame CNN",
+        "neural", "plans_py.neural.model.PAIR_POOL",
+    ),
+    Tunable(
+        "neural.center_crop", {"vizdoom": 24}, "not recorded", "not recorded",
+        "docs/neural.md, \"Architecture `paired` (ours, for ViZDoom's first-person frames)\"",
+        "side in pixels of the central square read at full resolution (INTARGET is a few pixels)",
+        "neural", "plans_py.neural.model.CENTER_CROP",
+    ),
+    Tunable(
+        "neural.center_channels", (32, 48, 64), "not recorded", "not recorded",
+        "docs/neural.md, \"Architecture `paired` (ours, for ViZDoom's first-person frames)\"",
+        "the central crop's CNN widths", "neural", "plans_py.neural.model.CENTER_CHANNELS",
     ),
     # -- training: Karel with `aligned` --------------------------------------------------------------------
     Tunable(

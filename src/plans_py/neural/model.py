@@ -40,16 +40,17 @@ from torch import nn
 
 from plans_py.data.loader import IGNORE
 from plans_py.neural.data import Shapes
+from plans_py.tunables import value
 
 ARCHITECTURES = ("plans", "aligned", "paired")
 HIDDEN = 512  # LSTM units of the encoder and both decoders (paper appendix)
 CNN_CHANNELS = {"karel": (16, 32, 48), "vizdoom": (16, 32, 48, 48, 48)}  # paper appendix
 LEAKY_SLOPE = 0.2  # demo2program ops.py
 BN_EPS, BN_MOMENTUM = 1e-3, 0.1  # TF batch norm defaults: eps 1e-3, decay 0.9
-ALIGNED_HIDDEN = 256  # width of the aligned model's classifier heads
+ALIGNED_HIDDEN = value("neural.aligned_hidden")  # width of the aligned model's classifier heads
 # The aligned heads read every CNN layer whose flattened output is at most this wide, and always the last
 # (Karel: 256 + 128 + 48; ViZDoom: only the last, 432, as its early maps are 25,600 wide).
-ALIGNED_MAX_LAYER_FEATURES = 1024
+ALIGNED_MAX_LAYER_FEATURES = value("neural.aligned_max_layer_features")  # where it was chosen: plans_py.tunables
 
 
 @dataclass(frozen=True)
@@ -445,13 +446,13 @@ class AlignedModel(SpecModel):
 # a step scales it), which a per-frame CNN has already pooled away before the late-fused `aligned`
 # action head sees it. ViZDoom's INTARGET asks whether the screen centre lies inside a monster's box,
 # a detail of a few pixels, so the perception head also reads a small CNN over the central crop.
-PAIRED_CHANNELS = {"karel": (32, 64, 96), "vizdoom": (16, 32, 48, 64, 64)}
+PAIRED_CHANNELS = value("neural.paired_channels")
 # The pair CNN sees the stacked frames averaged over POOLxPOOL blocks: motion is a whole-view change,
 # and at half resolution the pair CNN costs a quarter of a frame CNN.
-PAIR_POOL = {"karel": 1, "vizdoom": 2}
-PAIR_CHANNELS = {"karel": (32, 64, 96), "vizdoom": (16, 32, 48, 64)}
-CENTER_CROP = {"vizdoom": 24}  # side of the central square (pixels) read at full resolution
-CENTER_CHANNELS = (32, 48, 64)
+PAIR_POOL = value("neural.pair_pool")
+PAIR_CHANNELS = value("neural.pair_channels")
+CENTER_CROP = value("neural.center_crop")  # side of the central square (pixels) read at full resolution
+CENTER_CHANNELS = value("neural.center_channels")
 PIXEL_SCALE = {"karel": 1.0, "vizdoom": 1 / 255}  # ViZDoom frames are 0-255 pixel values
 
 

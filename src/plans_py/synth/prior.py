@@ -47,8 +47,8 @@ DEFAULT_KIND = value("prior.kind")
 DISCOUNT = value("prior.discount")  # the usual absolute discount; benchmarks/prior.py measures the model with it
 NGRAM_ORDER = value("prior.ngram_order")
 # Context values are capped so that deep or long blocks share counts with the deepest/longest seen often.
-MAX_DEPTH = 3
-MAX_POSITION = 10
+MAX_DEPTH = value("prior.max_depth")
+MAX_POSITION = value("prior.max_position")
 
 STATEMENT_KINDS = ("action", "while", "repeat", "if", "ifelse")
 END = "end"  # the statement table's symbol for "this block has no more statements"
