@@ -416,7 +416,7 @@ TUNABLES: tuple[Tunable, ...] = (
     Tunable(
         "train.steps.karel", 5000, "val and test", _KAREL_VARIANTS, _KAREL_NOTES,
         "the variants' table shows val and test programs exact side by side; karel-full and "
-        "karel-full-choice take karel-quick's settings unmeasured at 25,000 programs",
+        "karel-full-choice use karel-quick's settings as they are, on 25,000 programs (configs/karel-full.toml)",
         "neural", "configs [train] steps",
         rechoose=_KAREL_RECHOOSE, configs=KAREL_ALIGNED, key="train.steps",
     ),
@@ -495,14 +495,16 @@ TUNABLES: tuple[Tunable, ...] = (
         rechoose=_VIZDOOM_VARIANTS + " '{\"lr\": 2e-3}' " + _VAL,
     ),
     Tunable(
-        "train.arch.vizdoom_quick", "aligned", "not recorded", "not recorded", "docs/vizdoom.md",
-        "the quick ViZDoom configs were set up before `paired` existed",
+        "train.arch.vizdoom_quick", "aligned", "not recorded", "not recorded",
+        "docs/experiments.md, \"With a trained network (vizdoom-quick's data)\"",
+        "the quick ViZDoom configs were measured with `aligned` before `paired` existed; no choice written down",
         "neural", "configs [train] arch", configs=VIZDOOM_QUICK, key="train.arch",
         rechoose=_VIZDOOM_VARIANTS + " " + _VAL,
     ),
     Tunable(
-        "train.steps.vizdoom_quick", 1500, "not recorded", "not recorded", "docs/vizdoom.md",
-        "the reason given: the quick benchmark runs within an hour on a 2-core CPU",
+        "train.steps.vizdoom_quick", 1500, "not recorded", "not recorded",
+        "configs/vizdoom-quick.toml's opening comment",
+        "the config's stated aim: generate, train and evaluate within an hour on a 2-core CPU",
         "neural", "configs [train] steps", configs=VIZDOOM_QUICK, key="train.steps",
     ),
     Tunable(
