@@ -36,6 +36,7 @@ def dataset_identity(directory: str | Path) -> str:
     another dataset, which errs on the side of refusing.
     """
     from plans_py.data.dataset import DATA_FILE, ID_FILE, DatasetError, read_scalar
+    from plans_py.formats.hdf5_reading import DAMAGE, damaged
 
     directory = Path(directory)
     data, ids = directory / DATA_FILE, directory / ID_FILE
@@ -49,6 +50,8 @@ def dataset_identity(directory: str | Path) -> str:
             info = {key: read_scalar(value) for key, value in file["data_info"].items()}
     except OSError as error:
         raise DatasetError(f"{data}: not a readable HDF5 file ({error})") from None
+    except DAMAGE as cause:
+        raise damaged(data, DatasetError, cause) from None
     digest = hashlib.sha256()
     digest.update(file_sha256(ids).encode())
     digest.update(json.dumps(info, sort_keys=True, default=str).encode())

@@ -15,10 +15,12 @@ def compare(results: tuple[Path, ...], paired: bool) -> None:
     """Print the accuracies, outcome counts and timings of RESULTS (files from `plans evaluate`)
     in one table, one column each, labelled by `--label` or by their solver setup. With --paired, two
     files compared program by program (matched by id)."""
-    from plans_py.evaluate.report import format_comparison
+    from plans_py.evaluate.report import check_summary, format_comparison
     from plans_py.formats.results import read_results
 
     loaded = [read_results(path) for path in results]
+    for path, document in zip(results, loaded, strict=True):
+        check_summary(path, document)
     if paired:
         from plans_py.evaluate.paired import format_paired
 

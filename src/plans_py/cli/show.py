@@ -32,7 +32,7 @@ def show(dataset_dir: Path, program_id: str, demo_index: int, unseen: bool, out:
             raise click.BadParameter(f"{out}: must end in .png or .gif", param_hint="--out")
         check_output(out, "image", dataset_files(dataset_dir))
     with Dataset(dataset_dir) as dataset:
-        if program_id.isdigit() and program_id not in dataset.file:
+        if program_id.isdigit() and not dataset.has_group(program_id):
             index = int(program_id)
             if index >= len(dataset.ids):
                 raise DatasetError(f"{dataset_dir}/id.txt has {len(dataset.ids)} ids; line {index} does not exist")

@@ -18,6 +18,7 @@ import numpy as np
 from plans_py.data.defaults import SPLIT_SHUFFLE_SEED, SPLITS
 from plans_py.dsl.vocab import KAREL, VIZDOOM, Vocabulary
 from plans_py.formats.dataset import DATA_FILE, ID_FILE, DatasetError
+from plans_py.formats.hdf5_reading import reading
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,7 @@ def split_ids(ids: list[str], num_train: int, num_test: int, num_val: int) -> di
 class Dataset:
     """A demo2program dataset directory. Use as a context manager or call `close()`."""
 
+    @reading(DatasetError)
     def __init__(self, directory: str | Path) -> None:
         self.directory = Path(directory)
         self.path = self.directory / DATA_FILE
@@ -139,10 +141,14 @@ class Dataset:
     def vocab(self) -> Vocabulary:
         return self.layout.vocab
 
+    @reading(DatasetError)
     def info_int(self, key: str) -> int:
         if key not in self.info:
             raise DatasetError(f"{self.path}: field 'data_info/{key}' is missing")
-        return int(self.info[key])
+        value = self.info[key]
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise DatasetError(f"{self.path}: field 'data_info/{key}' is {value!r:.40}, expected an integer")
+        return value
 
     @property
     def max_demo_length(self) -> int:
@@ -156,6 +162,7 @@ class Dataset:
     def num_unseen(self) -> int:
         return self.info_int("num_test_demo_per_program")
 
+    @reading(DatasetError)
     def split(self, name: str) -> list[str]:
         if name not in SPLITS:
             raise DatasetError(f"unknown split {name!r}; expected one of {', '.join(SPLITS)}")
@@ -164,6 +171,7 @@ class Dataset:
 
     # -- programs -------------------------------------------------------------------------------------
 
+    @reading(DatasetError)
     def field(self, program_id: str, name: str) -> np.ndarray:
         if program_id not in self.file:
             raise DatasetError(f"{self.path}: group {program_id!r} (listed in {ID_FILE}) is missing")
@@ -172,6 +180,7 @@ class Dataset:
             raise DatasetError(f"{self.path}: group {program_id!r}: field {name!r} is missing")
         return group[name][()]
 
+    @reading(DatasetError)
     def _demo_set(self, program_id: str, prefix: str, expected: int, with_states: bool) -> DemoSet:
         lengths = self.field(program_id, f"{prefix}s_h_len").astype(np.int64)
         actions = self.field(program_id, f"{prefix}a_h").astype(np.int64)
@@ -204,6 +213,7 @@ class Dataset:
             )
         return DemoSet(states, lengths, actions, perceptions)
 
+    @reading(DatasetError)
     def _check_counts(self, program_id: str, prefix: str, lengths: np.ndarray, actions: np.ndarray) -> None:
         """Every `*_len` field of a demo set counts within 0..the length of its array: `s_h_len` the frames
         of `s_h`, `a_h_len` the actions of `a_h`, `vizdoom_init_pos_len` the positions per kind of
@@ -227,6 +237,7 @@ class Dataset:
             counts = _integer_array(where, name, group[name][()])
             _check_within(where, name, counts, positions.shape[2], f"{prefix}vizdoom_init_pos")
 
+    @reading(DatasetError)
     def program_tokens(self, program_id: str) -> list[int]:
         tokens = _integer_array(f"{self.path}: group {program_id!r}", "program", self.field(program_id, "program"))
         if tokens.ndim != 1 or (tokens < 0).any() or (tokens >= self.vocab.num_tokens).any():
@@ -236,6 +247,7 @@ class Dataset:
             )
         return tokens.tolist()
 
+    @reading(DatasetError)
     def record(self, program_id: str, with_states: bool = True) -> ProgramRecord:
         seen = self._demo_set(program_id, "", self.num_seen, with_states)
         unseen = self._demo_set(program_id, "test_", self.num_unseen, with_states)
@@ -245,6 +257,15 @@ class Dataset:
             if "init_pos" in name
         }
         return ProgramRecord(program_id, np.asarray(self.program_tokens(program_id)), seen, unseen, extra)
+
+    @reading(DatasetError)
+    def has_group(self, name: str) -> bool:
+        return name in self.file
+
+    @reading(DatasetError)
+    def states_dtype(self, program_id: str) -> np.dtype:
+        """The stored dtype of a program's seen states (frames)."""
+        return self.file[program_id]["s_h"].dtype
 
     def close(self) -> None:
         self.file.close()

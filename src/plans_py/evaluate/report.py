@@ -23,6 +23,47 @@ TIMING_ROWS = (
 )
 
 
+class SummaryError(ValueError):
+    """A results file whose summary lacks or mistypes what the tables print."""
+
+
+def _number(value: object, optional: bool = False) -> bool:
+    return (value is None and optional) or (isinstance(value, int | float) and not isinstance(value, bool))
+
+
+def _counts(value: object, keys: tuple[str, ...]) -> bool:
+    return isinstance(value, dict) and all(isinstance(value.get(k), int) and not isinstance(value.get(k), bool)
+                                           for k in keys)
+
+
+def check_summary(path: str | Path, results: dict[str, Any]) -> None:
+    """Refuse, naming the file and field, a results document whose summary the tables cannot print."""
+    summary = results["summary"]
+    checks: list[tuple[str, bool, str]] = [
+        ("provenance", isinstance(results.get("provenance"), dict), "an object"),
+        *((f"summary.{key}", _counts({key: summary.get(key)}, (key,)), "an integer")
+          for key in ("num_programs", "num_split_programs", "num_missing")),
+        ("summary.accuracy", isinstance(summary.get("accuracy"), dict), "an object"),
+        ("summary.counts", _counts(summary.get("counts"), OUTCOMES), f"integer counts of {', '.join(OUTCOMES)}"),
+        ("summary.timing", isinstance(summary.get("timing"), dict), "an object"),
+        ("summary.execution_disagreements", isinstance(summary.get("execution_disagreements"), list), "a list"),
+        ("summary.setup", isinstance(summary.get("setup", {}), dict)
+         and all(isinstance(v, list) for v in summary.get("setup", {}).values()), "an object of lists"),
+    ]
+    verdicts = summary.get("semantic_verdicts")
+    checks.append(("summary.semantic_verdicts", verdicts is None or _counts(verdicts, ("equivalent", "different",
+                   "unknown")), "null or counts of equivalent, different, unknown"))
+    for where, ok, expected in checks:
+        if not ok:
+            raise SummaryError(f"{path}: field {where!r} is missing or not {expected}")
+    for key, _ in ACCURACY_ROWS:
+        if key not in summary["accuracy"] or not _number(summary["accuracy"][key], optional=True):
+            raise SummaryError(f"{path}: field 'summary.accuracy.{key}' is missing or not a number or null")
+    for key, _ in TIMING_ROWS:
+        if not _number(summary["timing"].get(key)):
+            raise SummaryError(f"{path}: field 'summary.timing.{key}' must be a number")
+
+
 def label(results: dict[str, Any], path: str | Path | None = None) -> str:
     """A column label: --label if one was given, else the solver setup, else the file name."""
     given = results.get("provenance", {}).get("label")

@@ -46,6 +46,7 @@ import numpy as np
 
 from plans_py.dsl.vocab import VOCABULARIES
 from plans_py.files import AtomicHDF5, write_json_atomic
+from plans_py.formats.hdf5_reading import reading
 from plans_py.formats.json_files import check_version, read_json_object
 
 FORMAT = "plans-specs/1"
@@ -164,11 +165,16 @@ class Specs:
             raise SpecsError(f"{self.path}: not a readable HDF5 file ({error})") from None
         try:
             self._read_attributes()
+            self.ids: list[str] = self._read_ids()
         except BaseException:
             self.file.close()  # a refused file is not left open (and locked) behind the error
             raise
-        self.ids: list[str] = list(self.file.keys())
 
+    @reading(SpecsError)
+    def _read_ids(self) -> list[str]:
+        return list(self.file.keys())
+
+    @reading(SpecsError)
     def _read_attributes(self) -> None:
         """The root attributes, each checked against what the solver will do with it."""
         attrs = self.file.attrs
@@ -208,6 +214,7 @@ class Specs:
     def __len__(self) -> int:
         return len(self.ids)
 
+    @reading(SpecsError)
     def __getitem__(self, program_id: str) -> ProgramSpec:
         if program_id not in self.file:
             raise SpecsError(f"{self.path}: no program {program_id!r}")
@@ -267,6 +274,13 @@ def check_specs(path: str | Path) -> str:
 
 def _check_group_shapes(where: str, data: dict[str, np.ndarray], num_perceptions: int) -> None:
     """The ragged arrays of one program agree with its num_actions (else DemoSpec would fail naming no file)."""
+    for name, kinds, expected in (("num_actions", "iu", "integers"), ("actions", "iu", "integers"),
+                                  ("demo_index", "iu", "integers"), ("perceptions", "biu", "booleans"),
+                                  ("action_conf", "f", "floats"), ("perception_conf", "f", "floats")):
+        if data[name].dtype.kind not in kinds:
+            raise SpecsError(f"{where}: field {name!r} holds {data[name].dtype} values; expected {expected}")
+    if data["num_actions"].ndim != 1 or (data["num_actions"] < 0).any():
+        raise SpecsError(f"{where}: field 'num_actions' must be a 1-d array of counts >= 0")
     demos, total = len(data["num_actions"]), int(np.sum(data["num_actions"]))
     expected = {
         "demo_index": (demos,),

@@ -84,7 +84,9 @@ def _unsafe_reason(error: Exception) -> str:
 
 # The fields every consumer reads (train's resume, infer, `plans reproduce`'s stage checks), and their types.
 _REQUIRED = {"arch": str, "shapes": dict, "config": dict, "step": int, "model": dict, "optimizer": dict}
-_OPTIONAL = {"dataset": str, "dataset_identity": str, "elapsed_s": (int, float)}
+_OPTIONAL = {"dataset": str, "dataset_identity": str, "elapsed_s": (int, float), "metrics_window": dict}
+# The running loss sums since the last metrics row (neural/train.py `_Window`).
+_WINDOW = {"sums": dict, "count": int, "seconds": (int, float)}
 _SHAPE_FIELDS = {"env": str, "frame": (list, tuple), "num_actions": int, "num_perceptions": int, "max_len": int}
 
 
@@ -106,6 +108,14 @@ def check_fields(path: Path, state: object) -> None:
     for name, expected in _OPTIONAL.items():
         if name in state:
             _field_type(path, name, state[name], expected)
+    window = state.get("metrics_window")
+    if window is not None:
+        for name, expected in _WINDOW.items():
+            if name not in window:
+                raise CheckpointError(f"{path}: field 'metrics_window.{name}' is missing")
+            _field_type(path, f"metrics_window.{name}", window[name], expected)
+        for key, value in window["sums"].items():
+            _field_type(path, f"metrics_window.sums.{key}", value, (int, float))
     if state["arch"] not in ARCHITECTURES:
         raise CheckpointError(f"{path}: field 'arch' is {state['arch']!r}, expected one of {', '.join(ARCHITECTURES)}")
     if state["step"] < 0:

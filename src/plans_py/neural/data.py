@@ -161,7 +161,7 @@ def load_split(
         if not 1 <= k <= dataset.num_seen:
             raise DatasetError(f"{dataset.path}: k={k} asked for; the dataset has {dataset.num_seen} seen demos")
         n, t, p = len(ids), shapes.max_len, shapes.num_perceptions
-        dtype = dataset.file[ids[0]]["s_h"].dtype
+        dtype = dataset.states_dtype(ids[0])
         if lazy is None:
             lazy = frames_bytes(n, k, shapes, dtype) > frames_limit()
         states: np.ndarray | None = None

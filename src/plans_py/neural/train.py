@@ -39,6 +39,7 @@ from plans_py.files import AppendFile, write_json_atomic, write_text_atomic
 from plans_py.identity import dataset_identity
 from plans_py.neural.augment import AUGMENTATIONS, augment, check_augmentation
 from plans_py.neural.checkpoint import (
+    CHECKPOINT,
     CONFIG,
     METRICS,
     CheckpointError,
@@ -342,6 +343,9 @@ class _Window:
         self.count = 0
         self.seconds_before = 0.0
         if saved is not None:  # a checkpoint from before windows were saved has none: start afresh
+            missing = [key for key in self.FIELDS if key not in saved["sums"]]
+            if missing:  # the types were checked on load (checkpoint.check_fields), the keys are ours
+                raise CheckpointError(f"field 'metrics_window.sums' lacks {', '.join(missing)}")
             self.sums.update({key: float(saved["sums"][key]) for key in self.FIELDS})
             self.count = int(saved["count"])
             self.seconds_before = float(saved["seconds"])
@@ -435,7 +439,10 @@ def train(
         save_checkpoint(run_dir, saved)
 
     model.train()
-    window, last_row = _Window(state.get("metrics_window") if state else None), {}
+    try:
+        window, last_row = _Window(state.get("metrics_window") if state else None), {}
+    except CheckpointError as error:
+        raise CheckpointError(f"{run_dir / CHECKPOINT}: {error}") from None
     if progress is not None:
         progress(step, config.steps, {})
     try:
