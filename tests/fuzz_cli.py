@@ -367,7 +367,9 @@ _BALLAST: bytearray | None = None
 
 
 def driver(args: argparse.Namespace) -> None:
-    """Run the cases named on stdin, one index a line, answering one JSON line each on stdout."""
+    """Run the cases named on stdin, one index a line, answering one JSON line each on stdout. The parent
+    sends the next index only after reading the answer, so at most one line is ever pending: a second
+    one could sit in the parent's read buffer, where select() does not see it."""
     def on_alarm(signum, frame):
         raise Hang
 
@@ -379,8 +381,6 @@ def driver(args: argparse.Namespace) -> None:
     sys.stdout = sys.stderr  # what the commands print must not mix with the answers
     for line in sys.stdin:
         index = int(line)
-        out.write(f"start {index}\n")
-        out.flush()
         if args.plant:
             plant(args.plant, args.memory_gb)
         answer = run_case(case_of(args.seed, index), base, args.seed, work, args.hang_s, int(args.memory_gb * 2**20))

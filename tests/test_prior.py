@@ -133,7 +133,7 @@ def _edit(path: Path, change) -> None:
     (lambda d: d["model"].update(discount=1.5), ["field 'model.discount' is 1.5"]),
     (lambda d: d["model"]["tables"][1]["alphabet"].reverse(), ["'model.tables[1].alphabet'", "a pcfg prior"]),
     (lambda d: d["model"]["tables"][3]["counts"].update({"program": {"99": 1}}), ["'99' is not in the table's"]),
-    (lambda d: d["model"]["tables"][1]["counts"].update({"program|<s>": {"move": -2}}), ["expected a count >= 1"]),
+    (lambda d: d["model"]["tables"][1]["counts"].update({"program|<s>": {"move": -2}}), ["expected a count in 1.."]),
     (lambda d: d["model"]["tables"][1]["counts"].update({"program": {"move": 1}}), ["the context has 1 values"]),
 ])
 def test_bad_files_are_refused_naming_file_and_field(tmp_path, change, words):

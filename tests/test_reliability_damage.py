@@ -119,3 +119,22 @@ def test_a_checkpoint_window_of_another_shape_is_named(karel_dataset, tmp_path):
         torch.save(state, base / "run" / "checkpoint.pt")
         refused(invoke("train", base / "ds", "--config", base / "train.toml", "--out", base / "run", "--steps", "3"),
                 "checkpoint.pt", *words)
+
+
+def test_a_prior_count_beyond_any_training_split_is_refused(dataset, tmp_path):
+    """A count of 2**63 made one symbol's smoothed probability 1.0 in floats, and the prior divides by
+    1 minus it (ZeroDivisionError while choosing)."""
+    from plans_py.formats.prior import MAX_COUNT
+
+    prior = tmp_path / "prior.json"
+    assert invoke("prior", dataset, "--out", prior).exit_code == 0
+    document = json.loads(prior.read_text())
+    counts = document["model"]["tables"][0]["counts"]
+    context = next(iter(counts))
+    symbol = next(iter(counts[context]))
+    counts[context][symbol] = 2**63
+    prior.write_text(json.dumps(document))
+    specs = tmp_path / "specs.h5"
+    oracle_specs(dataset, specs, k=3)
+    refused(invoke("solve", specs, "--backend", "z3", "--profile", "plans-py", "--choose", "prior", "--prior", prior,
+                   "--out", tmp_path / "sol.jsonl"), "prior.json", f"1..{MAX_COUNT:,}")

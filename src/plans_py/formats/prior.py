@@ -36,6 +36,12 @@ MODEL_KEYS = ("kind", "env", "discount", "tables")
 TABLE_KEYS = ("name", "alphabet", "fields", "backoff", "counts")
 
 
+# No training split comes near this many events of one context (the full Karel split has a few million
+# tokens in all); a larger count would let one symbol's smoothed probability round to 1 in floats, and
+# the prior divides by 1 minus it.
+MAX_COUNT = 10**9
+
+
 class PriorError(ValueError):
     """A prior file that is missing, not JSON, or not a well-formed `plans prior` document."""
 
@@ -151,8 +157,9 @@ def _table(value: object, path: Path, field: str) -> EventCounts:
         for symbol, count in by_symbol.items():
             if symbol not in alphabet:
                 raise PriorError(f"{path}: field '{where}[{symbol!r}]': {symbol!r} is not in the table's alphabet")
-            if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-                raise PriorError(f"{path}: field '{where}[{symbol!r}]' is {count!r}; expected a count >= 1")
+            if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= MAX_COUNT:
+                raise PriorError(f"{path}: field '{where}[{symbol!r}]' is {count!r:.40}; "
+                                 f"expected a count in 1..{MAX_COUNT:,}")
             rows.append((context, symbol, count))
     return EventCounts(value["name"], alphabet, fields, backoff, tuple(sorted(rows)))
 
