@@ -12,10 +12,8 @@ import h5py
 import numpy as np
 import pytest
 import torch
-from click.testing import CliRunner
+from tests.test_reliability_data import invoke, refused
 
-from plans_py.cli import cli
-from plans_py.cli.common import USER_ERRORS
 from plans_py.data.dataset import Dataset, DatasetError
 from plans_py.formats.hdf5_reading import reading
 from plans_py.formats.specs import Specs, SpecsError
@@ -23,18 +21,6 @@ from plans_py.synth.oracle import oracle_specs
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import fuzz_cli  # noqa: E402
-
-
-def invoke(*args):
-    return CliRunner().invoke(cli, [str(a) for a in args])
-
-
-def refused(result, *words: str) -> None:
-    assert result.exit_code != 0, result.output
-    assert isinstance(result.exception, USER_ERRORS), repr(result.exception)
-    assert "\n" not in str(result.exception), str(result.exception)
-    for word in words:
-        assert word in str(result.exception), str(result.exception)
 
 
 @pytest.fixture()

@@ -12,28 +12,13 @@ from pathlib import Path
 
 import pytest
 import torch
-from click.testing import CliRunner
+from tests.test_reliability_data import invoke, refused
 
-from plans_py.cli import cli
-from plans_py.cli.common import USER_ERRORS
 from plans_py.neural.checkpoint import CheckpointError, load_checkpoint
 from plans_py.neural.train import TrainConfig, train
 from plans_py.synth.oracle import oracle_specs
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def invoke(*args):
-    return CliRunner().invoke(cli, [str(a) for a in args])
-
-
-def refused(result, *words: str) -> None:
-    assert result.exit_code != 0, result.output
-    assert isinstance(result.exception, USER_ERRORS), repr(result.exception)
-    message = str(result.exception)
-    assert "\n" not in message, message
-    for word in words:
-        assert word in message, message
 
 
 class _RunsCode:
