@@ -124,3 +124,16 @@ def test_a_prior_count_beyond_any_training_split_is_refused(dataset, tmp_path):
     oracle_specs(dataset, specs, k=3)
     refused(invoke("solve", specs, "--backend", "z3", "--profile", "plans-py", "--choose", "prior", "--prior", prior,
                    "--out", tmp_path / "sol.jsonl"), "prior.json", f"1..{MAX_COUNT:,}")
+
+
+@pytest.mark.parametrize("field,value", [("profile", ["paper"]), ("filter", {"a": 1}), ("backend", 3)])
+def test_a_solutions_setup_field_that_is_no_name_is_refused(dataset, tmp_path, field, value):
+    specs, solutions = tmp_path / "specs.h5", tmp_path / "sol.jsonl"
+    oracle_specs(dataset, specs, k=3)
+    assert invoke("solve", specs, "--backend", "z3", "--out", solutions).exit_code == 0
+    lines = solutions.read_text().splitlines()
+    records = [json.loads(line) for line in lines]
+    at = next(i for i, r in enumerate(records) if "id" in r)
+    records[at][field] = value
+    solutions.write_text("".join(json.dumps(r) + "\n" for r in records))
+    refused(invoke("evaluate", dataset, solutions, "--out", tmp_path / "r.json"), "sol.jsonl", f"'{field}'")

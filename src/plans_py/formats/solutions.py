@@ -145,6 +145,9 @@ def _solution(data: Any, where: str, line: int) -> Solution:
     if status == "solved" and "program" not in data:
         raise SolutionsError(f"{where}: status is 'solved' but field 'program' is missing")
     _check_bookkeeping(data, where)
+    for key in SETUP_KEYS:  # grouped and printed by the evaluation: a name or null
+        if data.get(key) is not None and not isinstance(data[key], str):
+            raise SolutionsError(f"{where}: field {key!r} must be a string or null, got {data[key]!r:.60}")
     message = data.get("message")
     return Solution(
         id=data["id"],
