@@ -19,8 +19,6 @@ def compare(results: tuple[Path, ...], paired: bool) -> None:
     from plans_py.formats.results import read_results
 
     loaded = [read_results(path) for path in results]
-    for path, document in zip(results, loaded, strict=True):
-        check_summary(path, document)
     if paired:
         from plans_py.evaluate.paired import format_paired
 
@@ -28,4 +26,6 @@ def compare(results: tuple[Path, ...], paired: bool) -> None:
             raise ValueError(f"--paired compares two results files, not {len(loaded)}")
         click.echo(format_paired(*loaded, *results))
         return
+    for path, document in zip(results, loaded, strict=True):  # the summaries the table prints
+        check_summary(path, document)
     click.echo(format_comparison(loaded, list(results)))
