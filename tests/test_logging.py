@@ -137,8 +137,10 @@ def test_log_holds_each_stage_command_output_and_time_across_resumes(tmp_path, c
     # What the stages printed, indented: generate's result line and its progress bar's last state.
     assert f"  | {run / 'dataset' / 'data.hdf5'}: 18 programs" in text
     assert any(line.startswith("  | generate karel: 100%") for line in lines)
-    assert "generate: done already" in text.split(headers[1])[1]
-    assert "report: " in text.split(headers[1])[1]
+    # The second run's part, split at its header line (a header may be a prefix of the first one's).
+    second = "\n".join(lines[lines.index(headers[1]) + 1:])
+    assert "generate: done already" in second
+    assert "report: " in second
 
 
 def test_a_failed_stage_names_the_log_which_holds_its_output(tmp_path, capsys, monkeypatch):
