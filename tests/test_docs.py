@@ -53,11 +53,16 @@ def test_every_headline_number_is_the_results_json_it_links():
         for metric, shown in zip(("execution", "program", "sequence"), metrics, strict=True):
             value, reference = round(cell["mean_percent"][metric], 1), getattr(paper, metric)
             delta = round(value - reference, 1)
-            words = re.fullmatch(r"(\S+) vs (\S+) \((?:level, )?([+-]\d+\.\d)\)", shown)
-            assert words, f"{benchmark} {metric}: {shown!r} is not 'OURS vs PAPER (DIFF)'"
-            assert (float(words[1]), float(words[2]), float(words[3])) == (value, reference, delta), (
+            words = re.fullmatch(r"(\S+) \[(\S+), (\S+)\] vs (\S+): (above|below|level with) \(([+-]\d+\.\d)\)", shown)
+            assert words, f"{benchmark} {metric}: {shown!r} is not 'OURS [LO, HI] vs PAPER: VERDICT (DIFF)'"
+            assert (float(words[1]), float(words[4]), float(words[6])) == (value, reference, delta), (
                 f"{benchmark} {metric}: README says {shown!r}, {run.name}/results.json gives {value} vs "
                 f"{reference} ({delta:+.1f}); {REGENERATE}")
+            lo, hi = float(words[2]), float(words[3])
+            assert lo <= value <= hi, f"{benchmark} {metric}: {value} is outside its interval [{lo}, {hi}]"
+            # Rule: "above" only where the interval's lower end is above the paper's number.
+            expected = "above" if lo > reference else "below" if hi < reference else "level with"
+            assert words[5] == expected, f"{benchmark} {metric}: README says {words[5]!r}, [{lo}, {hi}] gives {expected!r}"
 
 
 def test_the_generated_blocks_are_up_to_date():

@@ -4,6 +4,9 @@ import json
 import shutil
 from pathlib import Path
 
+import pytest
+
+from plans_py.evaluate import intervals
 from plans_py.reproduce.readme import (
     BEGIN,
     END,
@@ -11,8 +14,10 @@ from plans_py.reproduce.readme import (
     HEADLINE_BEGIN,
     HEADLINE_END,
     difference,
+    headline_interval,
     listed_runs,
     update_readme,
+    verdict,
 )
 from plans_py.reproduce.report import summary_table
 
@@ -71,10 +76,33 @@ def test_republishing_a_run_keeps_its_notes_and_drops_stale_plots(tmp_path):
     assert (published / "report.md").exists()
 
 
-def test_level_is_within_the_papers_std():
-    assert difference(92.0, 91.4, 0.7) == "level, +0.6"
-    assert difference(87.0, 88.0, 0.6) == "-1.0"
-    assert difference(62.84, 53.9, None) == "+8.9"
+def test_above_and_below_only_where_the_interval_leaves_out_the_papers_number():
+    assert verdict((88.7, 95.0), 91.4) == "level with"
+    assert verdict((91.5, 95.0), 91.4) == "above" and verdict((86.0, 91.3), 91.4) == "below"
+    assert verdict((91.4, 95.0), 91.4) == "level with"  # the lower end on the paper's number: not above
+    assert difference(62.84, 53.9) == "+8.9" and difference(87.0, 88.0) == "-1.0"
+
+
+def test_a_one_seed_cell_without_intervals_gets_the_bootstrap_of_its_program_rows():
+    rows = [{"id": f"p{i}", "execution": i < 270, "program": i < 200, "sequence": i < 150} for i in range(300)]
+    from_rows = intervals.cell_intervals([rows])
+    cell = {"source": "network", "filter": "dynamic", "accuracy_percent": {"execution": [90.0], "program": [200 / 3],
+                                                                         "sequence": [50.0]},
+            "counts": {"correct": 270, "unsat": 30}}
+    for metric in ("execution", "program", "sequence"):
+        assert list(headline_interval(cell, metric, "run")) == from_rows[metric]
+    given = {**cell, "interval_percent": {"execution": [1.0, 2.0]}}
+    assert headline_interval(given, "execution", "run") == (1.0, 2.0)
+
+
+def test_a_cell_of_several_seeds_needs_its_interval_and_counts_must_fit():
+    cell = {"source": "network", "filter": "none", "accuracy_percent": {"execution": [90.0, 91.0]},
+            "counts": {"correct": 540, "unsat": 60}}
+    with pytest.raises(ValueError, match=r"run: .* 2 seeds but no interval_percent\.execution"):
+        headline_interval(cell, "execution", "run")
+    odd = {**cell, "accuracy_percent": {"execution": [90.05]}}
+    with pytest.raises(ValueError, match="is no count of its 600 programs"):
+        headline_interval(odd, "execution", "run")
 
 
 def test_a_variant_row_names_its_profile_and_choice(tmp_path):

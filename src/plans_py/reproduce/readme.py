@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from plans_py.evaluate import published
+from plans_py.evaluate import intervals, published
 from plans_py.files import write_text_atomic
 from plans_py.formats.run_layout import RunLayout
 from plans_py.reproduce.outcomes import write_outcomes
@@ -177,12 +177,38 @@ def headline_cell(document: dict[str, Any], row: Headline) -> dict[str, Any]:
     return max(cells, key=lambda cell: cell["k"])
 
 
-def difference(ours: float, paper: float, paper_std: float | None) -> str:
-    """ours - paper in points; 'level' where it is within the paper's own std over its 3 models."""
-    delta = round(round(ours, 1) - round(paper, 1), 1)
-    if paper_std is not None and abs(delta) <= paper_std:
-        return f"level, {delta:+.1f}"
-    return f"{delta:+.1f}"
+def difference(ours: float, paper: float) -> str:
+    """ours - paper in points, as the table prints both (one decimal)."""
+    return f"{round(round(ours, 1) - round(paper, 1), 1):+.1f}"
+
+
+def verdict(interval: tuple[float, float], paper: float) -> str:
+    """"above" only where the interval's lower end is above the paper's number, "below" only where its
+    upper end is under it, "level with" otherwise: a single number over the paper's says nothing when
+    its interval holds the paper's number too."""
+    lo, hi = interval
+    return "above" if lo > paper else "below" if hi < paper else "level with"
+
+
+def headline_interval(cell: dict[str, Any], metric: str, run: str) -> tuple[float, float]:
+    """The 95 % interval of one cell's metric: its `interval_percent` where results.json has one. A cell
+    published before intervals has one seed, and for one seed the bootstrap over programs depends only
+    on how many of how many programs are right, which its counts and accuracy give: the same
+    `cell_interval` on that many right and wrong outcomes is the interval its program rows would give."""
+    given = (cell.get("interval_percent") or {}).get(metric)
+    if given is not None:
+        return float(given[0]), float(given[1])
+    seeds = cell["accuracy_percent"][metric]
+    if len(seeds) != 1:
+        raise ValueError(f"{run}: results.json's {cell['source']} {cell['filter']} cell has {len(seeds)} seeds "
+                         f"but no interval_percent.{metric}; re-run its report")
+    total = sum(cell["counts"].values())
+    right = seeds[0] * total / 100.0
+    if total == 0 or abs(right - round(right)) > 1e-6:
+        raise ValueError(f"{run}: results.json's {cell['source']} {cell['filter']} cell: accuracy_percent."
+                         f"{metric} {seeds[0]} is no count of its {total} programs")
+    outcomes = [True] * round(right) + [False] * (total - round(right))
+    return intervals.cell_interval([outcomes])
 
 
 def _scale(run: Path) -> str:
@@ -211,8 +237,9 @@ def headline_table(results: Path, link_from: Path) -> str:
         numbers = []
         for metric in METRICS:
             value, reference = cell["mean_percent"][metric], getattr(paper, metric)
-            spread = getattr(paper, f"{metric}_std")
-            numbers.append(f"{value:.1f} vs {reference:.1f} ({difference(value, reference, spread)})")
+            lo, hi = headline_interval(cell, metric, row.run)
+            numbers.append(f"{value:.1f} [{lo:.1f}, {hi:.1f}] vs {reference:.1f}: "
+                           f"{verdict((round(lo, 1), round(hi, 1)), reference)} ({difference(value, reference)})")
         lines.append(f"| {row.benchmark} | {_scale(run)} | {ours}, k = {cell['k']} vs PLANS ({row.paper_filter}) | "
                      + " | ".join(numbers) + f" | [{row.run}]({link}) |")
     return "\n".join(lines)
