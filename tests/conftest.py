@@ -59,6 +59,17 @@ def karel_dataset(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable
 
 
 @pytest.fixture(scope="session")
+def karel_oracle_k6(karel_dataset: Callable[..., Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Oracle specs (k = 6) of the first 40 test programs of the default stream: the input of
+    tests/test_answers.py's reference answers, and of the program-choice tests."""
+    from plans_py.synth.oracle import oracle_specs
+
+    path = tmp_path_factory.mktemp("oracle_k6") / "oracle.h5"
+    oracle_specs(karel_dataset(1, 40, 1), path, k=6)
+    return path
+
+
+@pytest.fixture(scope="session")
 def tiny_dataset(karel_dataset: Callable[..., Path]) -> Path:
     """A 60-program dataset directory (40 / 10 / 10) written by the real writer."""
     return karel_dataset(40, 10, 10)

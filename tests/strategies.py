@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import strategies as st
 
-from plans_py.synth.backend import Demo, Query, make_demos
+from plans_py.synth.backend import Demo, Query, canonical_key, make_demos
 from plans_py.synth.sketches import (
     Actions,
     BlockFill,
@@ -107,16 +107,14 @@ def traces_for(filled: FilledSketch, seed: int, count: int, bound: int | None) -
 
 def same_candidates(first, second, query: Query, limit: int = 6) -> tuple[FilledSketch, ...]:
     """Ask two backends for up to `limit` candidates of a satisfiable query and check that they agree:
-    distinct fillings, each reproducing every demo in the sketch semantics, the same set where either
-    found them all (fewer than the limit exist), else the limit from both. Returns the fillings of both."""
+    distinct fillings, each reproducing every demo in the sketch semantics, in canonical order, and the
+    very same fillings from both (the answer is a function of the query). Returns the fillings of both."""
     a, b = first.candidates(query, limit, 60), second.candidates(query, limit, 60)
     assert a.status == b.status == "sat"
     for answer in (a, b):
         assert len(set(answer.fills)) == len(answer.fills)
+        assert list(answer.fills) == sorted(answer.fills, key=canonical_key)
         for fill in answer.fills:
             assert all(run_filled(fill, d.perceptions, query.max_iterations, 40) == d.actions for d in query.demos)
-    if a.complete or b.complete:
-        assert set(a.fills) == set(b.fills)
-    else:
-        assert len(a.fills) == len(b.fills) == limit
+    assert a.fills == b.fills and a.complete == b.complete
     return a.fills + b.fills

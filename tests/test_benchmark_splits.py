@@ -17,6 +17,7 @@ BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 # Each benchmark that takes a split, with the arguments its parser requires (paths are only parsed).
 REQUIRED = {
     "aligned_variants": ["DATA", "OUT", "{}"],
+    "canonical": ["DATA"],
     "choice": ["DATA", "OUT"],
     "choice_misses": ["DATA", "SOLUTIONS", "RESULTS"],
     "choice_sweep": ["DATA", "SPECS", "--prior", "PRIOR"],

@@ -1,5 +1,6 @@
-"""Candidate enumeration (issue: program choice): every backend returns the same set of distinct fillings,
-distinct on their effective holes only, and exactly the fillings that fit (checked by brute force)."""
+"""Candidate enumeration (issue: program choice): every backend returns the same distinct fillings,
+distinct on their effective holes only: exactly the fillings that fit, the least in the canonical order
+first (checked by brute force)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from plans_py.synth.backend import Query, enumerate_candidates, make_demos
+from plans_py.synth.backend import Query, canonical_key, enumerate_candidates, make_demos
 from plans_py.synth.rosette_backend import RosetteBackend, rosette_available
 from plans_py.synth.sketches import (
     Actions,
@@ -72,16 +73,41 @@ def test_z3_enumerates_exactly_the_fitting_fillings(sketch):
     by_exclusion = enumerate_candidates(Z3Backend(), query, 1000, 30)
     for answer in (one_solver, by_exclusion):
         assert len(answer.fills) == len(set(answer.fills))  # never the same effective filling twice
-        assert set(answer.fills) == expected
+        assert answer.fills == tuple(sorted(expected, key=canonical_key))  # all of them, least first
         assert answer.complete
         assert answer.status == ("sat" if expected else "unsat")
+    solved = Z3Backend().solve(query, 30)
+    assert solved.filled == (min(expected, key=canonical_key) if expected else None)
 
 
-def test_the_limit_cuts_and_says_the_set_may_be_incomplete():
+def test_the_limit_cuts_to_the_least_and_says_the_set_may_be_incomplete():
     sketch = SMALL[0]
     assert len(fitting(sketch, DEMOS, None)) > 2
     answer = Z3Backend().candidates(Query(sketch, DEMOS, NUM_ACTIONS, NUM_PERCEPTS, None), 2, 30)
-    assert len(answer.fills) == 2 and not answer.complete
+    assert answer.fills == tuple(sorted(fitting(sketch, DEMOS, None), key=canonical_key)[:2])
+    assert not answer.complete
+
+
+def test_the_answer_does_not_depend_on_the_solvers_search():
+    """The least filling whatever z3's random seed or the order of the demonstrations: the model z3
+    finds first changes with both, the answer must not."""
+    import z3
+
+    sketch = SMALL[0]
+    least = min(fitting(sketch, DEMOS, None), key=canonical_key)
+    answers = set()
+    try:
+        for seed in (0, 1, 7, 123):
+            z3.set_param("smt.random_seed", seed)
+            z3.set_param("sat.random_seed", seed)
+            for demos in (DEMOS, DEMOS[::-1]):
+                query = Query(sketch, demos, NUM_ACTIONS, NUM_PERCEPTS, None)
+                answers.add(Z3Backend().solve(query, 30).filled)
+                answers.add(Z3Backend().candidates(query, 3, 30).fills[0])
+    finally:
+        z3.set_param("smt.random_seed", 0)
+        z3.set_param("sat.random_seed", 0)
+    assert answers == {least}
 
 
 def test_excluded_fillings_are_not_answered():
@@ -89,7 +115,7 @@ def test_excluded_fillings_are_not_answered():
     everything = fitting(sketch, DEMOS, None)
     excluded = tuple(sorted(everything, key=repr)[:2])
     query = Query(sketch, DEMOS, NUM_ACTIONS, NUM_PERCEPTS, None, exclude=excluded)
-    assert set(Z3Backend().candidates(query, 1000, 30).fills) == everything - set(excluded)
+    assert Z3Backend().candidates(query, 1000, 30).fills == tuple(sorted(everything - set(excluded), key=canonical_key))
 
 
 def test_unused_holes_do_not_make_fillings_distinct():
@@ -112,8 +138,8 @@ def test_rosette_enumerates_the_same_set(sketch):
         answer = backend.candidates(Query(sketch, DEMOS, NUM_ACTIONS, NUM_PERCEPTS, None), 1000, 60)
     finally:
         backend.close()
-    assert set(answer.fills) == fitting(sketch, DEMOS, None)
-    assert len(answer.fills) == len(set(answer.fills)) and answer.complete
+    assert answer.fills == tuple(sorted(fitting(sketch, DEMOS, None), key=canonical_key))
+    assert answer.complete
 
 
 @pytest.fixture(scope="module")

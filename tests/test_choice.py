@@ -2,57 +2,25 @@
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import pytest
+from tests.test_answers import _answers
 
 from plans_py.dsl import KAREL, parse
 from plans_py.dsl.semantics import consistent
 from plans_py.formats.solutions import CHOICE_KEYS, RESULT_KEYS
 from plans_py.synth.filtering import FilterConfig
-from plans_py.synth.oracle import oracle_specs
 from plans_py.synth.runner import run_solve
 from plans_py.synth.search import SearchConfig, solve_program
 from plans_py.synth.sketches import PROFILES
 from plans_py.synth.z3_backend import Z3Backend
 
-GOLDEN = Path(__file__).parent / "data"
 
-
-@pytest.fixture(scope="module")
-def oracle(karel_dataset, tmp_path_factory):
-    """Oracle specs (k = 6) of the first 40 test programs of the default stream: the golden files' input."""
-    path = tmp_path_factory.mktemp("choice") / "oracle.h5"
-    oracle_specs(karel_dataset(1, 40, 1), path, k=6)
-    return path
-
-
-def _without_timings(path: Path) -> list[dict]:
-    records = [json.loads(line) for line in path.read_text().splitlines()]
-    for record in records:
-        record["longest_call_s"] = record["total_solver_s"] = None
-    return sorted(records, key=lambda r: r["id"])
-
-
-@pytest.mark.parametrize("profile", ["paper", "plans2020"])
-def test_the_paper_profiles_solve_as_before_candidates_existed(oracle, tmp_path, profile):
-    """tests/data/*_golden.jsonl were written by the code before candidate enumeration (commit c4c828e)
-    from these specs; everything but the timings must still be the same, and no choice key is written."""
-    out = tmp_path / "solutions.jsonl"
-    run_solve(oracle, out, "z3", profile)
-    expected = sorted((json.loads(line) for line in (GOLDEN / f"{profile}_z3_golden.jsonl").read_text().splitlines()),
-                      key=lambda r: r["id"])
-    assert _without_timings(out) == expected
-    assert all(list(json.loads(line)) == list(RESULT_KEYS) for line in out.read_text().splitlines())
-
-
-def test_plans_py_first_keeps_the_papers_program_and_counts_candidates(oracle, tmp_path):
+def test_plans_py_first_keeps_the_papers_program_and_counts_candidates(karel_oracle_k6, tmp_path):
     paper, mine = tmp_path / "paper.jsonl", tmp_path / "plans-py.jsonl"
-    run_solve(oracle, paper, "z3", "paper")
-    run_solve(oracle, mine, "z3", "plans-py", choose="first")
-    by_id = {r["id"]: r for r in _without_timings(paper)}
-    records = _without_timings(mine)
+    run_solve(karel_oracle_k6, paper, "z3", "paper")
+    run_solve(karel_oracle_k6, mine, "z3", "plans-py", choose="first")
+    by_id = {r["id"]: r for r in _answers(paper)}
+    records = _answers(mine)
     assert len(records) == len(by_id)
     more = 0
     for record in records:
@@ -68,12 +36,12 @@ def test_plans_py_first_keeps_the_papers_program_and_counts_candidates(oracle, t
     assert more > 0  # some programs have other consistent programs: the enumeration found them
 
 
-def test_every_candidate_fits_the_kept_demos(oracle):
+def test_every_candidate_fits_the_kept_demos(karel_oracle_k6):
     from plans_py.formats.specs import Specs
 
     config = SearchConfig("karel", KAREL, PROFILES["plans-py"], FilterConfig("none"), 30.0)
     backend = Z3Backend()
-    with Specs(oracle) as specs:
+    with Specs(karel_oracle_k6) as specs:
         for program_id in list(specs.ids)[:10]:
             spec = specs[program_id]
             record = solve_program(spec, backend, config)
@@ -84,13 +52,13 @@ def test_every_candidate_fits_the_kept_demos(oracle):
                 assert consistent(program, KAREL, demo.actions, demo.perception_lists())
 
 
-def test_choose_and_prior_need_a_profile_with_candidates(oracle, tmp_path):
+def test_choose_and_prior_need_a_profile_with_candidates(karel_oracle_k6, tmp_path):
     with pytest.raises(ValueError, match="plans-py"):
-        run_solve(oracle, tmp_path / "a.jsonl", "z3", "paper", choose="prior")
+        run_solve(karel_oracle_k6, tmp_path / "a.jsonl", "z3", "paper", choose="prior")
     with pytest.raises(ValueError, match="--prior"):
-        run_solve(oracle, tmp_path / "b.jsonl", "z3", "plans-py", choose="prior")
+        run_solve(karel_oracle_k6, tmp_path / "b.jsonl", "z3", "plans-py", choose="prior")
     with pytest.raises(ValueError, match="--choose vote needs --prior"):
-        run_solve(oracle, tmp_path / "c.jsonl", "z3", "plans-py", choose="vote")
+        run_solve(karel_oracle_k6, tmp_path / "c.jsonl", "z3", "plans-py", choose="vote")
     assert not any((tmp_path / name).exists() for name in ("a.jsonl", "b.jsonl", "c.jsonl"))
 
 
@@ -142,13 +110,13 @@ def test_forms_are_checked_lazily_with_the_answer_of_checking_them_all():
     assert picked.forms == len({to_string(form) for form in forms})  # every distinct form was scored
 
 
-def test_choose_prior_end_to_end_is_deterministic_and_fits_the_demos(oracle, first_programs, tmp_path):
+def test_choose_prior_end_to_end_is_deterministic_and_fits_the_demos(karel_oracle_k6, first_programs, tmp_path):
     from plans_py.formats.specs import Specs
 
     prior = _prior_of([p.code for p in first_programs[:500]])
     backend = Z3Backend()
     config = SearchConfig("karel", KAREL, PROFILES["plans-py"], FilterConfig("none"), 30.0, "prior", prior)
-    with Specs(oracle) as specs:
+    with Specs(karel_oracle_k6) as specs:
         for program_id in list(specs.ids)[:8]:
             spec = specs[program_id]
             first, again = solve_program(spec, backend, config), solve_program(spec, backend, config)
@@ -203,7 +171,7 @@ def test_vote_lets_the_dropped_demos_pick_a_loop_over_the_prior():
         choose([as_if], kept, KAREL, "vote", None, dropped)
 
 
-def test_choose_vote_end_to_end_fits_the_kept_demos(oracle):
+def test_choose_vote_end_to_end_fits_the_kept_demos(karel_oracle_k6):
     """Through the search with a filter that drops demos: every chosen program fits what was kept."""
     import dataclasses
 
@@ -212,7 +180,7 @@ def test_choose_vote_end_to_end_fits_the_kept_demos(oracle):
     prior = _prior_of(["DEF run m( move m)", "DEF run m( IF c( frontIsClear c) i( move i) m)"])
     config = SearchConfig("karel", KAREL, PROFILES["plans-py"], FilterConfig("dynamic"), 30.0, "vote", prior)
     backend = Z3Backend()
-    with Specs(oracle) as specs:
+    with Specs(karel_oracle_k6) as specs:
         for program_id in list(specs.ids)[:4]:
             spec = specs[program_id]
             # the first demo is made wrong (every action shifted) and the least confident, so that the
@@ -233,7 +201,7 @@ def test_choose_vote_end_to_end_fits_the_kept_demos(oracle):
                 assert consistent(program, KAREL, demo.actions, demo.perception_lists())
 
 
-def test_the_search_gives_each_choice_its_own_likelihood_weight(oracle, first_programs, monkeypatch):
+def test_the_search_gives_each_choice_its_own_likelihood_weight(karel_oracle_k6, first_programs, monkeypatch):
     """`posterior` keeps Bayes' rule (weight 1); `bayes` gets the profile's tempered weight and metrics."""
     import plans_py.synth.search as search
     from plans_py.formats.specs import Specs
@@ -248,7 +216,7 @@ def test_the_search_gives_each_choice_its_own_likelihood_weight(oracle, first_pr
     spy.__wrapped__ = search.choose
     monkeypatch.setattr(search, "choose", spy)
     prior = _prior_of([p.code for p in first_programs[:200]])
-    with Specs(oracle) as specs:
+    with Specs(karel_oracle_k6) as specs:
         spec = next(specs[i] for i in specs.ids)
     for mode in ("posterior", "bayes"):
         config = SearchConfig("karel", KAREL, PROFILES["plans-py"], FilterConfig("none"), 30.0, mode, prior)

@@ -62,7 +62,8 @@ def test_every_headline_number_is_the_results_json_it_links():
             assert lo <= value <= hi, f"{benchmark} {metric}: {value} is outside its interval [{lo}, {hi}]"
             # Rule: "above" only where the interval's lower end is above the paper's number.
             expected = "above" if lo > reference else "below" if hi < reference else "level with"
-            assert words[5] == expected, f"{benchmark} {metric}: README says {words[5]!r}, [{lo}, {hi}] gives {expected!r}"
+            assert words[5] == expected, (
+                f"{benchmark} {metric}: README says {words[5]!r}, [{lo}, {hi}] gives {expected!r}")
 
 
 def test_the_generated_blocks_are_up_to_date():

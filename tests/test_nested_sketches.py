@@ -18,7 +18,7 @@ from plans_py.dsl import KAREL, VIZDOOM, parse, to_string
 from plans_py.dsl.semantics import consistent
 from plans_py.envs import karel
 from plans_py.formats.specs import DemoSpec, ProgramSpec
-from plans_py.synth.backend import Query, enumerate_candidates, make_demos, open_with_solve
+from plans_py.synth.backend import Query, canonical_key, enumerate_candidates, make_demos, open_with_solve
 from plans_py.synth.filtering import FilterConfig
 from plans_py.synth.prune import may_fit
 from plans_py.synth.rosette_backend import RosetteBackend, decode_answer, encode_fill, encode_query, rosette_available
@@ -132,7 +132,7 @@ def test_z3_enumerates_exactly_the_fitting_fillings(truth):
     query = Query(truth.sketch, demos, NUM_ACTIONS, NUM_PERCEPTS, None)
     for answer in (Z3Backend().candidates(query, 1000, 30), enumerate_candidates(Z3Backend(), query, 1000, 30)):
         assert len(answer.fills) == len(set(answer.fills))  # distinct on effective holes
-        assert set(answer.fills) == expected and answer.complete
+        assert answer.fills == tuple(sorted(expected, key=canonical_key)) and answer.complete
 
 
 @pytest.mark.rosette
@@ -141,8 +141,7 @@ def test_z3_enumerates_exactly_the_fitting_fillings(truth):
 def test_rosette_enumerates_the_same_fillings(rosette, truth):
     demos = demos_of(truth, seed=len(truth.sketch.name))
     answer = rosette.candidates(Query(truth.sketch, demos, NUM_ACTIONS, NUM_PERCEPTS, None), 1000, 60)
-    assert set(answer.fills) == fitting(truth.sketch, demos)
-    assert len(answer.fills) == len(set(answer.fills)) and answer.complete
+    assert answer.fills == tuple(sorted(fitting(truth.sketch, demos), key=canonical_key)) and answer.complete
 
 
 @pytest.fixture(scope="module")

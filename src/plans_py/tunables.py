@@ -95,7 +95,7 @@ NOT_TUNABLE = {
     "solve.profile": "the search compared (the paper's unless a choice config says otherwise)",
     "solve.variants": "the searches compared side by side: every one is reported (the choice modes "
                       "themselves are tunables: choose.vote, choose.bayes.*)",
-    "solve.backend": "z3 or Rosette: the same ladder steps (benchmarks/solver.py), only the time differs",
+    "solve.backend": "z3 or Rosette: the same answers (tests/test_answers.py), only the time differs",
     "solve.workers": "parallelism: answers do not depend on it",
 }
 
@@ -162,6 +162,16 @@ TUNABLES: tuple[Tunable, ...] = (
         "synth", _PLANS_PY + ": widest_candidates",
     ),
     # -- search: the ladders ------------------------------------------------------------------------------
+    Tunable(
+        "search.answer_order", "the least fitting filling, holes compared slot by slot in the order of "
+        "the filling (a block's length before its actions)", "not recorded",
+        "not recorded (a definition: it makes the answer a function of the query)",
+        "docs/synthesizer.md, \"Canonical answers\"",
+        "which of a ladder step's fitting fillings a query answers, for every profile and backend; no "
+        "other order was compared with it. benchmarks/canonical.py compares it with z3's first model",
+        "synth", "plans_py.synth.backend.canonical_key (and worker.rkt's hole-key)",
+        rechoose="PYTHONPATH=src python benchmarks/canonical.py DATA " + _VAL,
+    ),
     Tunable(
         "search.ladder_order", "PLANS' Solver.solve: Karel prefers while over if and the fewest actions "
         "before the loop, ViZDoom prefers if", "paper",

@@ -20,9 +20,11 @@
 ;; must differ from on some effective hole (a block's length or an action within it, a perception index,
 ;; a while negation), and optionally (limit N): the answer is then up to N lines, each a filling that
 ;; differs from the exclusions and from every line before it, ending early with (unsat) (or an error)
-;; when no other filling exists. One z3 answers the whole query: each further filling is one blocking
-;; clause and one more check on it (plans_py.synth.rosette_backend's `candidates`). The demonstrations
-;; join the formula only as counterexamples (`answer-each`): a model is checked on the others first.
+;; when no other filling exists. Every sat line is the least such filling in the canonical order
+;; (`hole-key`, and plans_py.synth.backend's `canonical_key`), not z3's first model, so the answer is a
+;; function of the query. One z3 answers the whole query: each further filling is one blocking clause
+;; and one more descent on it (plans_py.synth.rosette_backend's `candidates`). The demonstrations join
+;; the formula only as counterexamples (`answer-each`): a model is checked on the others first.
 ;; TACTIC, if given, becomes z3's tactic.default_tactic: the preprocessing that plans_py's z3 backend
 ;; also runs (plans_py.synth.backend.PREPROCESSING), several times faster on these formulas than z3's
 ;; default strategy (docs/synthesizer.md, "Backends").
@@ -352,6 +354,27 @@
   (apply && (= (block-hole-len h) (length acts))
          (for/list ([a acts] [x (block-hole-acts h)]) (= x a))))
 
+;; The canonical order of fillings (plans_py.synth.backend): a filling's key is its holes' values, slot
+;; by slot in the order of its answer line: a block's length, then its actions, each read as 0 past
+;; the length (an unused hole never tells two fillings apart); a perception index; a while's negation
+;; as 0/1; a REPEAT count; then the blocks or bodies. Each term comes with its least value, below which
+;; there is nothing to ask.
+(define (block-key h least-len)
+  (define len (block-hole-len h))
+  (cons (cons len least-len)
+        (for/list ([a (block-hole-acts h)] [j (in-naturals)]) (cons (if (> len j) a 0) 0))))
+
+(define (flag b) (if b 1 0))
+
+(define (hole-key h)
+  (match h
+    [(block-hole _ _) (block-key h 0)]
+    [(if-hole p t e) (append (list (cons p 0)) (block-key t 0) (block-key e 0))]
+    [(while-hole p neg b) (append (list (cons p 0) (cons (flag neg) 0)) (block-key b 1))]
+    [(seq-while-hole p neg b) (append (list (cons p 0) (cons (flag neg) 0)) (append-map hole-key b))]
+    [(seq-if-hole p t e) (append (list (cons p 0)) (append-map hole-key t) (append-map hole-key e))]
+    [(repeat-hole c counts b) (cons (cons c (apply min counts)) (append-map hole-key b))]))
+
 ;; "The holes are this filling", on the effective holes only.
 (define (filling-equals holes fills)
   (unless (and (list? fills) (= (length fills) (length holes)))
@@ -405,11 +428,10 @@
   ;; Counterexample-guided: z3 first sees the hole ranges, the exclusions and the first demonstration
   ;; only. A model is run on every other demonstration with its holes made concrete (the same
   ;; interpreter, which then folds to #t or #f without building a formula); the first one it does not
-  ;; reproduce joins the formula and z3 checks again. A model that reproduces them all is an answer,
-  ;; then blocked for the next one. Most fillings that fit one or two demonstrations fit all ten, so
-  ;; the formula is a fraction of all the demonstrations' (most of a query's time is building and
-  ;; encoding it), and the answers are exactly the fillings that reproduce every demonstration: unsat
-  ;; on some of them is unsat on all, and no answer skips a check.
+  ;; reproduce joins the formula and z3 checks again. Most fillings that fit one or two demonstrations
+  ;; fit all ten, so the formula is a fraction of all the demonstrations' (most of a query's time is
+  ;; building and encoding it), and the models are exactly the fillings that reproduce every
+  ;; demonstration: unsat on some of them is unsat on all, and no model skips a check.
   (define solver (current-solver))
   (define constants (append-map hole-constants holes))
   (solver-clear solver)
@@ -422,27 +444,51 @@
     (solver-assert solver (list (vc-assumes post) (vc-asserts post))))
   (when (positive? (vector-length demos))
     (ask-demo! 0))
+  ;; A complete model that reproduces every demonstration and meets `extra` (asserted for this check
+  ;; only, in a scope popped before a demonstration joins, so the demonstrations stay), or #f.
+  (define (check-under extra)
+    (let retry ()
+      (solver-push solver)
+      (solver-assert solver extra)
+      (define sol (solver-check solver))
+      (solver-pop solver 1)
+      (cond
+        [(sat? sol)
+         (define complete (complete-solution sol constants))
+         (define concrete (for/list ([h holes]) (concrete-hole h complete)))
+         (define failing
+           (for/first ([i (in-range (vector-length demos))]
+                       #:unless (vector-ref asked i)
+                       #:unless (reproduces? concrete (vector-ref demos i) loop-bound))
+             i))
+         (cond
+           [failing (ask-demo! failing) (retry)]
+           [else complete])]
+        [(unsat? sol) #f]
+        [else (error 'query "z3 answered neither sat nor unsat: ~a" sol)])))
+  ;; The answer is the least model in the canonical order (`hole-key`): key term by key term, ask for a
+  ;; smaller value until there is none, then keep the term at its least for the terms after it. It is
+  ;; a function of the query alone, the same whatever model z3 found first, so the z3 backend, which
+  ;; descends the same way, gives the same fillings.
+  (define key (append-map hole-key holes))
+  (define (least sol)
+    (for/fold ([sol sol] [fixed '()] #:result sol) ([term+least key])
+      (define term (car term+least))
+      (let descend ([sol sol])
+        (define value (evaluate term sol))
+        (define smaller (and (> value (cdr term+least)) (check-under (cons (< term value) fixed))))
+        (if smaller (descend smaller) (values sol (cons (= term value) fixed))))))
+  ;; Each answer line is the least filling not answered before: its blocking clause joins the formula.
   (let loop ([found 0])
-    (define sol (solver-check solver))
+    (define sol (check-under '()))
     (cond
-      [(sat? sol)
-       (define complete (complete-solution sol constants))
-       (define concrete (for/list ([h holes]) (concrete-hole h complete)))
-       (define failing
-         (for/first ([i (in-range (vector-length demos))]
-                     #:unless (vector-ref asked i)
-                     #:unless (reproduces? concrete (vector-ref demos i) loop-bound))
-           i))
-       (cond
-         [failing (ask-demo! failing) (loop found)]
-         [else
-          (define fills (for/list ([h holes]) (hole-value h complete)))
-          (emit (cons 'sat fills))
-          (when (< (+ found 1) limit)
-            (solver-assert solver (list (! (filling-equals holes fills))))
-            (loop (+ found 1)))])]
-      [(unsat? sol) (emit (list 'unsat))]
-      [else (error 'query "z3 answered neither sat nor unsat: ~a" sol)]))
+      [sol
+       (define fills (for/list ([h holes]) (hole-value h (least sol))))
+       (emit (cons 'sat fills))
+       (when (< (+ found 1) limit)
+         (solver-assert solver (list (! (filling-equals holes fills))))
+         (loop (+ found 1)))]
+      [else (emit (list 'unsat))]))
   (solver-clear solver))
 
 ;; The first answer to query q (its only one without a limit), as a datum.

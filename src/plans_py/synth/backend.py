@@ -5,12 +5,20 @@ question: is there a filling of the sketch's holes (shared by every demonstratio
 filled sketch, run on each demonstration's perception trace, emits exactly its actions and stops
 exactly where it ends?
 
+The answer is a function of the query alone: the *least* fitting filling in the canonical order
+(`canonical_key`), never whichever model the solver happened to find first. So the z3 and Rosette
+backends, any worker count, any z3 version or random seed, and any order in which the solver learns
+the demonstrations give the same program. The order compares fillings hole by hole, slot by slot: a
+block's length, then its actions; a perception index; a while's negation (false first); a REPEAT
+count; then the blocks or bodies inside. Both backends find the least by descent: from a model, ask
+for a smaller value of the first key term until there is none, fix it, and go on to the next.
+
 A query may also exclude fillings (`Query.exclude`): programs already found, so that asking again
 gives another one. Two fillings are the same when their *effective* holes agree (block lengths, the
 actions within those lengths, perception indices, while negations); holes past a block's length are
-unused and never make two fillings different. `enumerate_candidates` asks until `limit` distinct
-fillings are found or the sketch has no other, so every backend returns the same set where the
-sketch has fewer than `limit` fillings.
+unused and never make two fillings different. `candidates` answers the `limit` least fillings in
+canonical order (fewer where the sketch has fewer), so every backend returns the same fillings in the
+same order.
 """
 
 from __future__ import annotations
@@ -19,7 +27,17 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Protocol
 
-from plans_py.synth.sketches import FilledSketch, Sketch
+from plans_py.synth.sketches import (
+    BlockFill,
+    Fill,
+    FilledSketch,
+    IfFill,
+    NestedIfFill,
+    NestedWhileFill,
+    RepeatFill,
+    Sketch,
+    WhileFill,
+)
 
 OUTCOMES = ("sat", "unsat", "timeout", "error")
 
@@ -64,15 +82,43 @@ class Outcome:
             raise ValueError("a sat outcome carries a filled sketch, and only a sat outcome does")
 
 
+def canonical_key(filled: FilledSketch) -> tuple[int, ...]:
+    """A filling's place in the canonical order: the answer to a query is its fitting filling of least
+    key (Python's tuple order), its candidates the least ones. A block's length comes before its
+    actions, so keys of one sketch are compared as far as their structure agrees."""
+    return _key(filled.fills)
+
+
+def _key(fills: tuple[Fill, ...]) -> tuple[int, ...]:
+    key: list[int] = []
+    for fill in fills:
+        if isinstance(fill, BlockFill):
+            key += [len(fill.actions), *fill.actions]
+        elif isinstance(fill, IfFill):
+            key += [fill.percept, len(fill.then), *fill.then, len(fill.orelse), *fill.orelse]
+        elif isinstance(fill, WhileFill):
+            key += [fill.percept, int(fill.negated), len(fill.body), *fill.body]
+        elif isinstance(fill, NestedWhileFill):
+            key += [fill.percept, int(fill.negated), *_key(fill.body)]
+        elif isinstance(fill, NestedIfFill):
+            key += [fill.percept, *_key(fill.then), *_key(fill.orelse)]
+        else:
+            assert isinstance(fill, RepeatFill)
+            key += [fill.count, *_key(fill.body)]
+    return tuple(key)
+
+
 class Backend(Protocol):
     name: str
 
     def solve(self, query: Query, timeout_s: float) -> Outcome:
-        """Answer one query within `timeout_s` seconds (every query has a timeout)."""
+        """Answer one query within `timeout_s` seconds (every query has a timeout): sat with its least
+        filling in the canonical order, unsat, timeout (also where the least was not proven in time)
+        or error."""
         ...
 
     def candidates(self, query: Query, limit: int, timeout_s: float) -> Candidates:
-        """Up to `limit` distinct fillings (`enumerate_candidates` does it with `solve`)."""
+        """The `limit` least fillings in canonical order (`enumerate_candidates` does it with `solve`)."""
         ...
 
     def opening(self, query: Query, limit: int, timeout_s: float) -> Opening:
@@ -90,7 +136,7 @@ class Backend(Protocol):
 
 @dataclass(frozen=True)
 class Candidates:
-    """Up to `limit` distinct fillings of one query, in the order the backend found them.
+    """Up to `limit` distinct fillings of one query, the least in the canonical order, in that order.
 
     `status` is "sat" when at least one was found, else the first call's status. `complete` says the
     last call answered unsat: no filling beyond `fills` exists. `calls` holds every call's seconds.
@@ -115,7 +161,7 @@ class Opening:
 
 def open_with_solve(backend: Backend, query: Query, limit: int, timeout_s: float) -> Opening:
     """An opening as two queries: `solve`, then `candidates` excluding its filling (the z3 backend's way:
-    its published results were found so, and one query would pick other models where more exist)."""
+    building the formula twice costs little in process; the fillings are the same as one query's)."""
     first = backend.solve(query, timeout_s)
     if first.status != "sat" or limit <= 1:
         return Opening(first, None)
@@ -124,7 +170,8 @@ def open_with_solve(backend: Backend, query: Query, limit: int, timeout_s: float
 
 
 def enumerate_candidates(backend: Backend, query: Query, limit: int, timeout_s: float) -> Candidates:
-    """Ask `backend` for up to `limit` distinct fillings, each call excluding the ones found before.
+    """Ask `backend` for up to `limit` distinct fillings, each call excluding the ones found before:
+    each answer is the least of the rest, so these are the `limit` least in canonical order.
 
     A later call that times out or fails ends the enumeration with what was found (`complete` false);
     only a failure of the first call is the query's outcome.

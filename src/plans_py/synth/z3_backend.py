@@ -7,10 +7,9 @@ read from the trace directly; guards that are certainly false are dropped while 
 `False`), which keeps the formula small. The query is written as SMT-LIB text (one `define-fun` per
 guard, so sharing is kept), parsed by z3py and solved in process by a one-shot solver with z3's
 preprocessing tactics. Every query gets its own z3 context: in z3's shared global context the terms
-and symbols of earlier queries change the internal ids (hence the order) of later ones, so the model
-found for a query depended on what the process had solved before (a resumed run, or another split of
-the programs over workers, gave other programs). A fresh context costs a few ms per query
-(docs/architecture.md, "Processes, locks and determinism").
+and symbols of earlier queries change the internal ids (hence the search order, and so the time) of
+later ones. A fresh context costs a few ms per query (docs/architecture.md, "Processes, locks and
+determinism").
 
 * An action block of length L (a hole in 0..N) moves v to v + L when its first L action holes equal
   the demo's next L actions.
@@ -25,9 +24,12 @@ the programs over workers, gave other programs). A fresh context costs a few ms 
 
 The query asserts reach[n] after the last slot: the run ends exactly where the demonstration ends.
 
-Excluded fillings (`Query.exclude`) are asserted away on their effective holes; `Z3Backend.candidates`
-enumerates on one solver, adding such a blocking clause after each model, which gives the same set as
-asking the Rosette worker again with a longer exclude list (backend.py).
+The answer is the least fitting filling in the canonical order (backend.py): the key's terms are
+declared as constants `key0, key1, ...` equal to them, and `_least` descends from z3's first model,
+fixing one term at a time at its least value. Excluded fillings (`Query.exclude`) are asserted away
+on their effective holes; `Z3Backend.candidates` enumerates on one solver, adding such a blocking
+clause after each least filling, so its answers are the least ones in order, as the Rosette
+worker's are.
 """
 
 from __future__ import annotations
@@ -133,6 +135,12 @@ class _Block:
         parts = [f"(= {self.length} {len(actions)})", *(f"(= {h} {a})" for h, a in zip(holes, actions, strict=True))]
         return f"(and {' '.join(parts)})"
 
+    def key(self) -> list[tuple[str, int]]:
+        """Its part of the canonical order (backend.py): the length, then each action hole, read as 0
+        past the length (unused holes then never tell two fillings apart)."""
+        actions = [(f"(ite (> {self.length} {j}) {a} 0)", 0) for j, a in enumerate(self.acts)]
+        return [(self.length, self.min_len), *actions]
+
     def value(self, model: z3.ModelRef) -> tuple[int, ...]:
         length = model.eval(z3.Int(self.length, model.ctx), model_completion=True).as_long()
         return tuple(model.eval(z3.Int(a, model.ctx), model_completion=True).as_long() for a in self.acts[:length])
@@ -217,6 +225,10 @@ class _Encoder:
         for hole, fill in zip(self.holes, filled.fills, strict=True):
             parts += _equal_parts(hole, fill)
         return f"(and {' '.join(parts)})"
+
+    def key(self) -> list[tuple[str, int]]:
+        """The canonical order's terms in order, each with its least value (backend.py, "canonical")."""
+        return _key_of(self.query.sketch.slots, self.holes)
 
     def smt2(self) -> str:
         return "\n".join(self.text.lines)
@@ -384,6 +396,31 @@ def _sequence_parts(holes: list, fills: tuple[Fill, ...]) -> list[str]:
     return [part for hole, fill in zip(holes, fills, strict=True) for part in _equal_parts(hole, fill)]
 
 
+def _key_of(slots: tuple[Slot, ...], holes: list) -> list[tuple[str, int]]:
+    """The canonical key's terms of a slot sequence: slot by slot, each slot's holes in the order of its
+    fill (a perception index, a negation as 0/1, a REPEAT count, then its blocks or bodies)."""
+    terms: list[tuple[str, int]] = []
+    for slot, hole in zip(slots, holes, strict=True):
+        if isinstance(slot, Actions):
+            terms += hole.key()
+        elif isinstance(slot, IfSlot):
+            percept, then, orelse = hole
+            terms += [(percept.index, 0), *then.key(), *orelse.key()]
+        elif isinstance(slot, WhileSlot):
+            percept, negated, body = hole
+            terms += [(percept.index, 0), (f"(ite {negated} 1 0)", 0), *body.key()]
+        elif isinstance(slot, NestedWhileSlot):
+            percept, negated, body = hole
+            terms += [(percept.index, 0), (f"(ite {negated} 1 0)", 0), *_key_of(slot.body, body)]
+        elif isinstance(slot, NestedIfSlot):
+            percept, then, orelse = hole
+            terms += [(percept.index, 0), *_key_of(slot.then, then), *_key_of(slot.orelse, orelse)]
+        else:
+            count, body = hole
+            terms += [(count, min(slot.counts)), *_key_of(slot.body, body)]
+    return terms
+
+
 def _int(model: z3.ModelRef, name: str) -> int:
     return model.eval(z3.Int(name, model.ctx), model_completion=True).as_long()
 
@@ -412,48 +449,109 @@ def _values(slots: tuple[Slot, ...], holes: list, model: z3.ModelRef) -> tuple[F
     return tuple(_value(slot, hole, model) for slot, hole in zip(slots, holes, strict=True))
 
 
-def _solver(query: Query, timeout_s: float) -> tuple[_Encoder, z3.Solver]:
+def _solver(query: Query) -> tuple[_Encoder, z3.Solver, Key]:
     """The query encoded and asserted on a solver of its own, with z3's preprocessing: `z3.Solver()` is
     incremental and skips it, which is about 10x slower on these queries (benchmarks/solver.py). A
-    context of its own, dropped with the solver: nothing learnt carries over (see above)."""
+    context of its own, dropped with the solver: nothing learnt carries over (see above). Also the
+    canonical key, as constants `key{i}` equal to its terms, each with its least value."""
     encoder = _Encoder(query)
     ctx = z3.Context()
     solver = z3.Then(*PREPROCESSING, ctx=ctx).solver()
-    solver.set("timeout", max(1, int(timeout_s * 1000)))
-    solver.from_string(encoder.smt2())
-    return encoder, solver
+    terms = encoder.key()
+    definitions = "\n".join(f"(declare-const key{i} Int)\n(assert (= key{i} {term}))"
+                            for i, (term, _) in enumerate(terms))
+    solver.from_string(f"{encoder.smt2()}\n{definitions}")
+    return encoder, solver, [(z3.Int(f"key{i}", ctx), least) for i, (_, least) in enumerate(terms)]
+
+
+def _deadline(solver: z3.Solver, deadline: float) -> bool:
+    """Give the next check the time left until `deadline`; False when none is left."""
+    left = deadline - time.perf_counter()
+    solver.set("timeout", max(1, int(left * 1000)))
+    return left > 0
+
+
+def _check(solver: z3.Solver, deadline: float) -> tuple[str, str | None]:
+    if not _deadline(solver, deadline):
+        return "timeout", "z3: timeout"
+    return _status(solver, solver.check())
+
+
+Key = list[tuple[z3.ArithRef, int]]  # the canonical key's constants, each with its least value
+
+
+def _least(solver: z3.Solver, key: Key, deadline: float) -> tuple[str, str | None, z3.ModelRef | None]:
+    """The least model in the canonical order, from the sat check just made (backend.py): key term by
+    key term, ask for a smaller value until unsat, then fix the term at its least for the terms after
+    it. Every fixing and bound is popped at the end, so the solver is as before. Any check that answers
+    neither sat nor unsat ends it with that outcome: a model not known to be the least is no answer."""
+    model = solver.model()
+    solver.push()
+    try:
+        for term, least in key:
+            value = model.eval(term, model_completion=True).as_long()
+            while value > least:
+                solver.push()
+                solver.add(term < value)
+                status, message = _check(solver, deadline)
+                if status == "sat":
+                    model = solver.model()
+                    value = model.eval(term, model_completion=True).as_long()
+                solver.pop()
+                if status == "unsat":
+                    break
+                if status != "sat":
+                    return status, message, None
+            solver.add(term == value)
+    finally:
+        solver.pop()
+    return "sat", None, model
 
 
 class Z3Backend:
-    """In-process z3: no worker processes, the timeout is z3's own."""
+    """In-process z3: no worker processes, the timeout is z3's own. `first_model=True` answers z3's
+    first model instead of the least one: not an answer of the query alone, it is there so that
+    benchmarks/canonical.py can measure what the canonical answer costs and changes."""
 
     name = "z3"
 
+    def __init__(self, first_model: bool = False) -> None:
+        self.first_model = first_model
+
     def solve(self, query: Query, timeout_s: float) -> Outcome:
+        """The query's least filling in the canonical order; the check and the descent share `timeout_s`."""
         start = time.perf_counter()
         try:
-            encoder, solver = _solver(query, timeout_s)
-            status, message = _status(solver, solver.check())
-            filled = encoder.filled(solver.model()) if status == "sat" else None
+            encoder, solver, key = _solver(query)
+            status, message = _check(solver, start + timeout_s)
+            model = None
+            if status == "sat":
+                status, message, model = ("sat", None, solver.model()) if self.first_model else _least(
+                    solver, key, start + timeout_s)
+            filled = encoder.filled(model) if model is not None else None
             return Outcome(status, filled, time.perf_counter() - start, message)
         except z3.Z3Exception as error:
             return Outcome("error", None, time.perf_counter() - start, f"z3: {error}")
 
     def candidates(self, query: Query, limit: int, timeout_s: float) -> Candidates:
-        """Up to `limit` distinct fillings from one solver: after each model, a clause that blocks its
-        effective holes, then check again (each check has the full timeout)."""
+        """The query's `limit` least fillings in the canonical order, from one solver: the least, then
+        after a clause that blocks its effective holes the least of the rest, and so on (each filling,
+        its check and descent, has the full timeout)."""
         found: list[FilledSketch] = []
         calls: list[float] = []
         status, message = "sat", None
         start = time.perf_counter()
         try:
-            encoder, solver = _solver(query, timeout_s)
+            encoder, solver, key = _solver(query)
             while len(found) < limit:
-                status, message = _status(solver, solver.check())
+                status, message = _check(solver, start + timeout_s)
+                if status == "sat":
+                    status, message, model = ("sat", None, solver.model()) if self.first_model else _least(
+                        solver, key, start + timeout_s)
                 calls.append(time.perf_counter() - start)
                 if status != "sat":
                     break
-                found.append(encoder.filled(solver.model()))
+                found.append(encoder.filled(model))
                 start = time.perf_counter()
                 # the solver's parser still knows the holes' declarations
                 solver.from_string(f"(assert (not {encoder.equals(found[-1])}))")
@@ -469,7 +567,8 @@ class Z3Backend:
         return open_with_solve(self, query, limit, timeout_s)
 
     def describe(self) -> dict:
-        return {"backend": "z3", "z3": z3.get_version_string(), "in_process": True}
+        described = {"backend": "z3", "z3": z3.get_version_string(), "in_process": True}
+        return {**described, "first_model": True} if self.first_model else described
 
     def close(self) -> None:
         pass
