@@ -37,7 +37,12 @@ def test_intervals_and_published_outcomes_of_a_tiny_run(run, tmp_path, capsys):
             assert (mean is None) == (interval is None), (metric, cell)
             if interval is not None:
                 assert 0 <= interval[0] <= mean <= interval[1] <= 100
+    # Karel's generator drops repeated programs, so every test program is novel, and each cell says so.
+    for cell in results["cells"]:
+        assert cell["overlap"]["in_train"]["num_programs"] == 0 and cell["overlap"]["novel"]["num_programs"] > 0
+        assert cell["overlap"]["in_train"]["mean_percent"]["execution"] is None
     report = (run / "report.md").read_text()
+    assert "## Test programs also in the train split, and novel ones (%)" in report
     oracle_row = next(line for line in report.splitlines() if line.startswith("| ours: oracle specs"))
     assert re.search(r"\| \d+\.\d \[\d+\.\d, \d+\.\d\] \|", oracle_row), oracle_row  # one seed: mean [lo, hi]
     network_row = next(line for line in report.splitlines() if line.startswith("| ours: PLANS (none)"))

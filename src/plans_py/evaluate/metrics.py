@@ -12,7 +12,10 @@ form and accuracies):
 * semantic-correct: execution-correct and semantically equivalent to the ground truth
   (`plans_py.evaluate.equivalence`, Karel only).
 
-Every accuracy divides by the number of programs in the solutions file, failures included.
+Every accuracy divides by the number of programs in the solutions file, failures included. Each
+program is also marked `in_train` when its ground truth's token string is a program of the train split
+too (ViZDoom's grammar repeats short programs across splits), and the summary's `overlap` gives the
+accuracies of those programs and of the novel ones apart.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from __future__ import annotations
 import statistics
 from collections import Counter
 from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 from plans_py.data.dataset import Dataset, DatasetError, ProgramRecord
@@ -59,6 +62,9 @@ class ProgramResult:
     total_solver_s: float
     message: str | None = None
     semantic_witness: str | None = None  # for "different": an initial state telling them apart (text)
+    # Whether the ground truth's token string is also a program of the dataset's train split (None: not
+    # known, e.g. for the train split itself): a prior or a vote may recall such a program.
+    in_train: bool | None = None
 
 
 def _replay_correct(program: Program, vocab: Vocabulary, record: ProgramRecord) -> list[bool]:
@@ -148,16 +154,42 @@ def evaluate_solutions(
 ) -> list[ProgramResult]:
     """Evaluate every solution against `split`; an id that is not in the split is an error."""
     check_ids(dataset, solutions, split)
+    trained = train_programs(dataset) if split != "train" else None
     results = []
     for done, solution in enumerate(solutions.solutions, start=1):
         try:
-            results.append(evaluate_solution(solution, dataset.record(solution.id), dataset.vocab, semantic))
+            result = evaluate_solution(solution, dataset.record(solution.id), dataset.vocab, semantic)
         except ParseError as error:  # the solution's own program is an outcome: this is the ground truth's
             raise DatasetError(f"{dataset.path}: group {solution.id!r}: field 'program' does not parse: {error}"
                                ) from None
+        if trained is not None:
+            result = replace(result, in_train=tuple(dataset.program_tokens(solution.id)) in trained)
+        results.append(result)
         if progress:
             progress(done)
     return results
+
+
+def train_programs(dataset: Dataset) -> frozenset[tuple[int, ...]]:
+    """The token strings of the train split's programs."""
+    return frozenset(tuple(dataset.program_tokens(program_id)) for program_id in dataset.split("train"))
+
+
+OVERLAP_METRICS = ("execution", "program", "sequence")
+
+
+def overlap_summary(results: list[ProgramResult]) -> dict[str, Any] | None:
+    """How many programs are `in_train` and how many novel, with each group's accuracies (fractions of
+    the group); None when the membership is not known."""
+    if not results or any(r.in_train is None for r in results):
+        return None
+    groups = {"in_train": [r for r in results if r.in_train], "novel": [r for r in results if not r.in_train]}
+    return {
+        name: {"num_programs": len(group),
+               "accuracy": {m: _fraction(sum(getattr(r, m) for r in group), len(group)) if group else None
+                            for m in OVERLAP_METRICS}}
+        for name, group in groups.items()
+    }
 
 
 def _fraction(count: int, total: int) -> float:
@@ -166,6 +198,23 @@ def _fraction(count: int, total: int) -> float:
 
 def _distinct(values: Iterable[Any]) -> list[Any]:
     return sorted({v for v in values if v is not None}, key=str)
+
+
+def overlap_cell(per_run: list[list[dict[str, Any]]]) -> dict[str, Any] | None:
+    """A report cell's `overlap` from its runs' program rows (results files' `programs`, or published
+    outcomes): per group (in_train, novel) the programs of the first run and each metric's mean over the
+    runs of the group's accuracy, in %; None where a row does not say whether it is in_train."""
+    if not per_run or any(row.get("in_train") is None for rows in per_run for row in rows):
+        return None
+    cell: dict[str, Any] = {}
+    for name, wanted in (("in_train", True), ("novel", False)):
+        groups = [[row for row in rows if bool(row["in_train"]) is wanted] for rows in per_run]
+        means = {}
+        for metric in OVERLAP_METRICS:
+            values = [100.0 * sum(bool(row[metric]) for row in group) / len(group) for group in groups if group]
+            means[metric] = statistics.fmean(values) if values else None
+        cell[name] = {"num_programs": len(groups[0]), "mean_percent": means}
+    return cell
 
 
 def summarize(results: list[ProgramResult], solutions: SolutionsFile, num_split: int) -> dict[str, Any]:
@@ -203,6 +252,7 @@ def summarize(results: list[ProgramResult], solutions: SolutionsFile, num_split:
             ),
         },
         "unseen_correct_hist": [hist.get(k, 0) for k in range(max_unseen + 1)],
+        "overlap": overlap_summary(results),
         "timing": {
             "mean_longest_call_s": statistics.fmean(longest) if n else 0.0,
             "max_longest_call_s": max(longest, default=0.0),

@@ -3,9 +3,9 @@
     write_outcomes(RUN_DIR, TARGET)    for every cell's runs, TARGET/solutions/RUN.jsonl.gz (the solutions
                                        file as `plans solve` wrote it) and TARGET/outcomes/RUN.jsonl.gz
                                        (one line per program: id, outcome, execution, program, sequence,
-                                       semantic verdict, from the run's results/RUN.json)
+                                       semantic verdict, in_train, from the run's results/RUN.json)
     check_outcomes(TARGET)             recomputes each cell of TARGET/results.json (accuracy_percent,
-                                       mean_percent, counts, interval_percent) from those files; returns
+                                       mean_percent, counts, interval_percent, overlap) from those files; returns
                                        what disagrees, nothing when all agree
 
     python -m plans_py.reproduce.outcomes check PUBLISHED_DIR...
@@ -28,11 +28,12 @@ from pathlib import Path
 from typing import Any
 
 from plans_py.evaluate.intervals import METRICS, cell_intervals, has_metric, row_outcome
+from plans_py.evaluate.metrics import overlap_cell
 from plans_py.files import atomic_path
 from plans_py.formats.results import read_results
 from plans_py.formats.run_layout import RunLayout
 
-OUTCOME_KEYS = ("id", "outcome", "execution", "program", "sequence", "semantic")
+OUTCOME_KEYS = ("id", "outcome", "execution", "program", "sequence", "semantic", "in_train")
 
 
 def gzip_bytes(data: bytes) -> bytes:
@@ -105,6 +106,7 @@ def recomputed_cell(per_run: list[list[dict[str, Any]]], with_interval: bool = T
     }
     if with_interval:
         cell["interval_percent"] = cell_intervals(per_run)
+    cell["overlap"] = overlap_cell(per_run)
     return cell
 
 
@@ -126,8 +128,8 @@ def check_outcomes(target: Path) -> list[str]:
             counts = {o: n for o, n in cell["counts"].items() if n}
             if {o: n for o, n in again["counts"].items() if n} != counts:
                 problems.append(f"{name}: counts {again['counts']} from the outcomes, {counts} in results.json")
-            for key in ("accuracy_percent", "mean_percent", "interval_percent"):
-                if key in again and again[key] != cell[key]:
+            for key in ("accuracy_percent", "mean_percent", "interval_percent", "overlap"):
+                if key in again and key in cell and again[key] != cell[key]:
                     problems.append(f"{name}: {key} {again[key]} from the outcomes, {cell[key]} in results.json")
     return problems
 

@@ -18,6 +18,7 @@ from typing import Any
 
 from plans_py.envs import benchmark_environment
 from plans_py.evaluate import intervals, published
+from plans_py.evaluate.metrics import OVERLAP_METRICS, overlap_cell
 from plans_py.files import write_json_atomic, write_text_atomic
 from plans_py.formats.results import read_results
 from plans_py.formats.run_layout import RunLayout
@@ -41,6 +42,7 @@ class Cell:
     files: tuple[str, ...]
     variant: str = ""  # "" for the config's first [solve] variant, else "PROFILE_CHOICE"
     interval: dict[str, list[float] | None] = dataclasses.field(default_factory=dict)  # metric -> [lo, hi] %
+    overlap: dict[str, Any] | None = None  # in_train / novel test programs apart (metrics.overlap_cell)
 
     @property
     def label(self) -> str:
@@ -93,7 +95,7 @@ def collect(config: ExperimentConfig, run_dir: Path) -> list[Cell]:
             counts.update(summary["counts"])
             files.append(str(path.relative_to(run_dir)))
         cells.append(Cell(source, k, filter_mode, values, dict(counts), tuple(files), variant,
-                          intervals.cell_intervals(rows)))
+                          intervals.cell_intervals(rows), overlap_cell(rows)))
     return cells
 
 
@@ -191,6 +193,7 @@ def results_document(
                 "mean_percent": {m: c.mean(m) for m in METRICS},
                 "std_percent": {m: c.std(m) for m in METRICS},
                 "interval_percent": {m: c.interval.get(m) for m in METRICS},
+                "overlap": c.overlap,
                 "counts": c.counts,
                 "files": list(c.files),
             }
@@ -226,6 +229,23 @@ def _accuracy_table(config: ExperimentConfig, cells: list[Cell], k: int) -> list
             f"| {cell.label} | " + " | ".join(_fmt(cell.mean(m), cell.std(m), cell.interval.get(m)) for m in METRICS)
             + f" | {', '.join(cell.files)} |"
         )
+    return lines
+
+
+def _overlap_table(cells: list[Cell]) -> list[str]:
+    """Each cell's accuracies on the test programs whose string is a train-split program, and on the
+    others; [] when no cell knows which are which."""
+    known = [c for c in cells if c.overlap is not None]
+    if not known:
+        return []
+    lines = ["| specs | k | filter | variant | in train: programs | execution | program | sequence "
+             "| novel: programs | execution | program | sequence |", "|---" * 12 + "|"]
+    for c in known:
+        variant = variant_words(c.variant) if c.variant else "-"
+        groups = [c.overlap[name] for name in ("in_train", "novel")]
+        lines.append(f"| {c.source} | {c.k} | {c.filter} | {variant} | " + " | ".join(
+            f"{g['num_programs']} | " + " | ".join(_fmt(g["mean_percent"][m]) for m in OVERLAP_METRICS)
+            for g in groups) + " |")
     return lines
 
 
@@ -484,6 +504,12 @@ def write_report(config: ExperimentConfig, run_dir: Path, timing: dict[str, Any]
     for k in config.infer_k:
         lines += [f"## Accuracy (%), k = {k}", "", *_accuracy_table(config, cells, k), ""]
     lines += quality_section(config, quality)
+    overlap = _overlap_table(cells)
+    if overlap:
+        lines += ["## Test programs also in the train split, and novel ones (%)", "",
+                  "A test program is *in train* when its ground truth's token string is also a program of the "
+                  "train split (a prior or a vote may recall it); programs of the first seed, accuracies "
+                  "mean over seeds of each group's own accuracy (docs/evaluation.md).", "", *overlap, ""]
     lines += ["## Outcomes (programs, summed over seeds)", "",
               "From the same results files; `correct` = execution-correct.", "", *_failure_table(cells), ""]
     paper_timing = published.TIMING.get(benchmark_environment(benchmark), {})
