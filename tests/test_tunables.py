@@ -61,7 +61,6 @@ def redraw() -> None:
 # Every tunable whose choice saw a test split, with what it saw. A new entry here needs a reason in the
 # record (chosen_on, note) and a `rechoose` command; re-choosing one on val moves it out.
 SAW_TEST = {
-    "search.candidates": "test",
     "search.nested_after_every_filter_step": "test",
     "search.nested_bounds.karel": "test",
     "infer.tta": "test",

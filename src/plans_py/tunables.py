@@ -129,13 +129,15 @@ _PLANS_PY = "profile plans-py (plans_py.synth.sketches)"
 TUNABLES: tuple[Tunable, ...] = (
     # -- search: the plans-py profile's candidates -------------------------------------------------------
     Tunable(
-        "search.candidates", 8, "test",
-        "benchmarks/choice.py (its arguments not recorded)",
-        "not recorded (" + _PROGRAM_CHOICE + " states the value only)",
-        "distinct programs asked for at the first satisfiable ladder step; benchmarks/choice.py measured "
-        "only the test split when this value was set",
+        "search.candidates", 8, "val",
+        "python benchmarks/enumeration.py DATA OUT --prior PRIOR --first 1000 --choose prior "
+        "--variants \"c4=candidates=4;c8=candidates=8;c16=candidates=16\" --workers 2 (DATA: `plans generate "
+        "karel DATA`, seed 123; PRIOR: `plans prior DATA --kind pcfg`)",
+        "docs/experiments.md, \"Candidate count chosen on the validation split\"",
+        "distinct programs asked for at the first satisfiable ladder step; first set from benchmarks/choice.py on "
+        "a test split, then chosen again on the first 1,000 val programs by the rule set before the run: the "
+        "highest program accuracy, ties within one program to the smaller count (4: 65.0 %, 8: 65.5 %, 16: 65.6 %)",
         "synth", _PLANS_PY + ": candidates",
-        rechoose=_ENUM + " --variants \"c4=candidates=4;c8=candidates=8;c16=candidates=16\" " + _VAL,
     ),
     Tunable(
         "search.extra_cost", 1, "not recorded", "not recorded", _PROGRAM_CHOICE,
