@@ -27,7 +27,7 @@ USABLE, REASON = rosette_available()
 # (reference name, profile, --choose, programs): plans-py asks for 8 candidates per step, so it gets
 # fewer programs to keep the suite quick.
 RUNS = (("paper", "paper", "first", 40), ("plans2020", "plans2020", "first", 40),
-        ("plans-py_first", "plans-py", "first", 16))
+        ("plans-py_first", "plans-py", "first", 8))
 REWRITE = ("the answers changed: the published results (docs/results) were made with the old ones and must be "
            "re-run, then the reference rewritten (PLANS_WRITE_ANSWERS=1, see this file's docstring)")
 

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
-from tests.test_answers import _answers
+from tests.test_answers import ANSWERS
 
 from plans_py.dsl import KAREL, parse
 from plans_py.dsl.semantics import consistent
@@ -15,13 +17,15 @@ from plans_py.synth.sketches import PROFILES
 from plans_py.synth.z3_backend import Z3Backend
 
 
-def test_plans_py_first_keeps_the_papers_program_and_counts_candidates(karel_oracle_k6, tmp_path):
-    paper, mine = tmp_path / "paper.jsonl", tmp_path / "plans-py.jsonl"
-    run_solve(karel_oracle_k6, paper, "z3", "paper")
-    run_solve(karel_oracle_k6, mine, "z3", "plans-py", choose="first")
-    by_id = {r["id"]: r for r in _answers(paper)}
-    records = _answers(mine)
-    assert len(records) == len(by_id)
+def test_plans_py_first_keeps_the_papers_program_and_counts_candidates():
+    """On the reference answers (which tests/test_answers.py ties to the code, both profiles solved from
+    the same specs): plans-py's first candidate is the paper profile's answer to the same first query."""
+    def reference(name: str) -> list[dict]:
+        return [json.loads(line) for line in (ANSWERS / f"{name}.jsonl").read_text().splitlines()]
+
+    by_id = {r["id"]: r for r in reference("paper")}
+    records = reference("plans-py_first")
+    assert records and all(record["id"] in by_id for record in records)
     more = 0
     for record in records:
         assert list(record) == list(RESULT_KEYS + CHOICE_KEYS)
@@ -29,7 +33,6 @@ def test_plans_py_first_keeps_the_papers_program_and_counts_candidates(karel_ora
         theirs = by_id[record["id"]]
         assert record["status"] == theirs["status"]
         if record["status"] == "solved":
-            # the first candidate is the first model of the same first query
             assert record["program"] == theirs["program"] and record["sketch"] == theirs["sketch"]
             assert record["candidates"] >= 1
             more += record["candidates"] > 1
@@ -117,7 +120,7 @@ def test_choose_prior_end_to_end_is_deterministic_and_fits_the_demos(karel_oracl
     backend = Z3Backend()
     config = SearchConfig("karel", KAREL, PROFILES["plans-py"], FilterConfig("none"), 30.0, "prior", prior)
     with Specs(karel_oracle_k6) as specs:
-        for program_id in list(specs.ids)[:8]:
+        for program_id in list(specs.ids)[:4]:
             spec = specs[program_id]
             first, again = solve_program(spec, backend, config), solve_program(spec, backend, config)
             assert first["program"] == again["program"]

@@ -20,11 +20,11 @@ def plans(*args: str) -> None:
     subprocess.run([sys.executable, "-m", "plans_py", "-q", *args], check=True, capture_output=True)
 
 
-def test_evaluate_marks_and_scores_the_test_programs_that_are_train_programs(tiny_dataset, tmp_path):
+def test_evaluate_marks_and_scores_the_test_programs_that_are_train_programs(karel_dataset, tmp_path):
     """In a copy whose first two test programs are given two train programs' token strings (the
     demonstrations stay theirs: the marking reads the string only), exactly those two are in_train."""
     dataset = tmp_path / "ds"
-    shutil.copytree(tiny_dataset, dataset)
+    shutil.copytree(karel_dataset(8, 6, 1), dataset)
     with Dataset(dataset) as reader:
         train, test = reader.split("train"), reader.split("test")
         copied = {test[0]: reader.program_tokens(train[0]), test[1]: reader.program_tokens(train[5])}
