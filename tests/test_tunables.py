@@ -70,8 +70,6 @@ SAW_TEST = {
     "choose.vote": "test, then val",
     "choose.bayes.likelihood_weight": "test, then val",
     "choose.bayes.metrics": "test, then val",
-    "prior.kind": "val and test",
-    "prior.ngram_order": "val and test",
     "train.steps.karel": "val and test",
     "train.lr.karel": "val and test",
     "train.lr_decay_start.karel": "val and test",

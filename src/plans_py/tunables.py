@@ -324,17 +324,23 @@ TUNABLES: tuple[Tunable, ...] = (
         "synth", "plans_py.dsl.rewrites.EXPLORE_FACTOR (checked against the record, as the limit)",
     ),
     Tunable(
-        "prior.kind", "pcfg", "val and test", _PRIOR + " [--split val] (both splits shown)", _PRIOR_DOC,
-        "the program prior's model: the pcfg had the best held-out likelihood and choice accuracy of the "
-        "models on both splits of karel-quick's data",
+        "prior.kind", "pcfg", "val",
+        "PYTHONPATH=src python benchmarks/prior.py DATA --orders 3 4 5 --repeats 1 (DATA: `plans generate karel "
+        "DATA`, seed 123: 25,000 train, 5,000 val)", _PRIOR_DOC,
+        "the program prior's model: first chosen with both splits of karel-quick's data in view, then again on "
+        "the full val split by the rule recorded then (the best held-out likelihood and choice accuracy): the "
+        "pcfg is best on both",
         "synth", "plans prior --kind (plans_py.synth.prior.DEFAULT_KIND); configs [prior] kind",
-        rechoose=_PRIOR + " " + _VAL, configs=PRIOR_CONFIGS, key="prior.kind",
+        configs=PRIOR_CONFIGS, key="prior.kind",
     ),
     Tunable(
-        "prior.ngram_order", 4, "val and test", _PRIOR + " [--split val] (both splits shown)", _PRIOR_DOC,
-        "the n-gram prior's order: the best held-out likelihood of orders 3, 4 and 5 on both splits",
+        "prior.ngram_order", 5, "val",
+        "PYTHONPATH=src python benchmarks/prior.py DATA --orders 3 4 5 --repeats 1 (DATA: `plans generate karel "
+        "DATA`, seed 123: 25,000 train, 5,000 val)", _PRIOR_DOC,
+        "the n-gram prior's order, by the rule recorded when it was first chosen (the best held-out "
+        "likelihood of orders 3, 4 and 5): 4 on karel-quick's 5,000 train programs with both splits in "
+        "view, 5 on the full train and val splits, so it moved from 4 to 5",
         "synth", "plans_py.synth.prior.NGRAM_ORDER",
-        rechoose=_PRIOR + " " + _VAL,
     ),
     Tunable(
         "prior.discount", 0.75, "not recorded", "not recorded", _PRIOR_DOC,
