@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from tests.test_reliability_processes import alive, descendants
 
 from plans_py.cli import cli
 from plans_py.cli.common import USER_ERRORS
@@ -176,27 +177,6 @@ def test_reproduce_starts_no_more_cpu_training_processes_than_cpus(tmp_path, cpu
 # -- 1: a signal while processes start is never lost ----------------------------------------------------
 
 
-def _parents() -> dict[int, int]:
-    parents = {}
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                fields = Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if fields[0] != "Z":
-                parents[int(entry)] = int(fields[1])
-    return parents
-
-
-def descendants(pid: int) -> set[int]:
-    parents, found, frontier = _parents(), set(), {pid}
-    while frontier:
-        frontier = {child for child, parent in parents.items() if parent in frontier} - found
-        found |= frontier
-    return found
-
-
 def terminate_when(command: list[str], marker: Path, within_s: float) -> tuple[int, str, set[int]]:
     """Start `command`, SIGTERM it once `marker` exists, and wait `within_s` for it to end: (exit code,
     stderr, every descendant seen). A command still running then is killed and reported as None."""
@@ -223,9 +203,9 @@ def terminate_when(command: list[str], marker: Path, within_s: float) -> tuple[i
 
 def assert_none_alive(pids: set[int]) -> None:
     deadline = time.monotonic() + 10
-    while pids & set(_parents()) and time.monotonic() < deadline:
+    while alive(pids) and time.monotonic() < deadline:
         time.sleep(0.1)
-    left = pids & set(_parents())
+    left = alive(pids)
     for pid in left:
         os.kill(pid, signal.SIGKILL)
     assert not left, f"orphans: {left}"
