@@ -30,6 +30,7 @@ REQUIRED = {
     "solver": ["--dataset", "DATA"],
     "spec_errors": ["DATA", "SPECS"],
     "tta": ["DATA", "RUN", "OUT"],
+    "vizdoom_ceiling": ["DATA"],
     "vizdoom_ambiguity": ["DATA"],
     "wrong_programs": ["DATA", "SPECS", "SOLUTIONS", "RESULTS"],
 }

@@ -364,3 +364,67 @@ def test_networks_train_on_vizdoom_frames_in_memory_and_read_per_batch(small_dat
             assert torch.equal(tensor, b["model"][name]), (arch, name)
     with pytest.raises(TrainConfigError, match="'dihedral' is for karel frames; this dataset is vizdoom"):
         train(out, tmp_path / "augmented", config.replace(augment="dihedral"))
+
+
+def test_label_pixels_and_box_margins_say_what_the_perceptions_say(game, small_dataset):
+    """ISTHERE m is true exactly when m has drawn pixels, INTARGET m exactly when a box margin is positive."""
+    from plans_py.data.dataset import Dataset
+    from plans_py.envs.vizdoom_visibility import visibility
+
+    first = game.reset(DoomInit(PLAYER, demons=(AHEAD,), hellknights=(BEHIND,)))
+    ahead = visibility(first.labels)
+    assert ahead.pixels[0] > 0 and ahead.margins[0] > 0 and ahead.pixels[1] == 0 and ahead.margins[1] is None
+    out, _ = small_dataset
+    states = 0
+    with Dataset(out) as dataset:
+        for program_id in dataset.ids[:4]:
+            record = dataset.record(program_id)
+            positions, lengths = record.extra["vizdoom_init_pos"], record.extra["vizdoom_init_pos_len"]
+            for i in range(len(record.seen)):
+                init = DoomInit.from_arrays(positions[i], lengths[i])
+                observations = [game.reset(init)] + [game.step(a) for a in record.seen.demo_actions(i)]
+                for observation in observations:
+                    seen = visibility(observation.labels)
+                    there = tuple(p > 0 for p in seen.pixels)
+                    target = tuple(m is not None and m > 0 for m in seen.margins)
+                    assert there + target == observation.perceptions
+                    states += 1
+    assert states > 20
+
+
+def test_the_ceiling_benchmark_counts_every_token_and_finds_no_error_in_oracle_specs(game, small_dataset, tmp_path):
+    import importlib
+    import sys
+
+    from click.testing import CliRunner
+
+    from plans_py.cli import cli
+
+    out, _ = small_dataset
+    specs = tmp_path / "oracle.h5"
+    result = CliRunner().invoke(cli, ["infer", str(out), "--oracle", "--split", "train", "--out", str(specs)])
+    assert result.exit_code == 0, result.output
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    try:
+        ceiling = importlib.import_module("vizdoom_ceiling")
+        figures = tmp_path / "ceiling.json"
+        with pytest.raises(SystemExit, match="is not in the val split"):
+            ceiling.main([str(out), "--split", "val", "--k", "6", "--specs", f"oracle={specs}"])
+        ceiling.main([str(out), "--split", "train", "--k", "6", "--limit", "3", "--specs", f"oracle={specs}",
+                      "--out", str(figures)])
+    finally:
+        sys.path.remove(str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    data = json.loads(figures.read_text())
+    assert data["demos"] == 18 and data["replay_mismatches"] == 0
+    from plans_py.data.dataset import Dataset
+
+    with Dataset(out) as dataset:
+        states = sum(int(dataset.record(i, with_states=False).seen.lengths.sum()) for i in dataset.split("train")[:3])
+    assert sum(sum(counts.values()) for counts in data["tokens"].values()) == 6 * states
+    oracle = data["networks"]["oracle"]
+    assert oracle["exact_demo_fraction"] == 1.0 and oracle["demos_missing"] == 0
+    assert sum(sum(kind.values()) for kind in oracle["perception_tokens"].values()) == 6 * states
+    assert all(count == 0 for kind in oracle["perception_errors"].values() for count in kind.values())
+    assert 0 <= data["ceiling_at_resolution_limit"] <= data["ceiling_strict"] <= 1
+    assert oracle["exact_within_strict"] == oracle["exact_within_limit"] == 1.0
+    assert oracle["token_accuracy"] == {"actions": 1.0, "perceptions": 1.0} and oracle["ece"]["perceptions"] == 0.0

@@ -187,6 +187,7 @@ class Label:
     y: int
     width: int
     height: int
+    pixels: int = 0  # its drawn pixels in the 160x120 labels buffer (0 where not counted)
 
 
 def perceive(labels: Sequence[Label]) -> tuple[bool, ...]:
@@ -339,8 +340,10 @@ class DoomGame:
         if state is None:
             raise RuntimeError("the ViZDoom episode ended unexpectedly (episode_timeout reached?)")
         screen = np.asarray(state.screen_buffer, dtype=np.uint8)
+        drawn = np.bincount(np.asarray(state.labels_buffer, dtype=np.uint8).ravel(), minlength=256)
         labels = tuple(
-            Label(label.object_name, int(label.x), int(label.y), int(label.width), int(label.height))
+            Label(label.object_name, int(label.x), int(label.y), int(label.width), int(label.height),
+                  int(drawn[label.value]))
             for label in state.labels
         )
         objects = tuple(obj.name for obj in state.objects) if with_objects else ()
