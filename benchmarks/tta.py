@@ -2,7 +2,7 @@
 (as recorded and mirrored, `plans infer --tta mirror`), and what each filter makes of them.
 
     python benchmarks/tta.py DATASET RUN OUT [--k 25] [--split val | --split test --final]
-                             [--filters none,static,dynamic]
+                             [--filters none,static,dynamic] [--calibrate]
                              [--backend rosette|z3] [--workers 2] [--timeout 30] [--no-solve]
 
 RUN is a `plans train` directory (aligned or paired). SPLIT is val by default (test is refused without
@@ -11,8 +11,9 @@ process tree, so their times compare; then, unless --no-solve, each specs file i
 filter (`plans solve --profile paper`) and evaluated. Prints one markdown table: demos and programs
 exactly right, the action and perception token accuracy (from the calibration counts, against the
 dataset's ground truth), inference seconds per program, and per filter execution / program /
-sequence accuracy. Everything lands in OUT and every step resumes (a finished step's time is then
-read back from its summary, a solve's as "-").
+sequence accuracy. With --calibrate, both readings are also made with temperatures fitted on val
+(`plans infer --calibrate`), two more rows. Everything lands in OUT and every step resumes (a
+finished step's time is then read back from its summary, a solve's as "-").
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--timeout", default="30")
     parser.add_argument("--no-solve", action="store_true")
+    parser.add_argument("--calibrate", action="store_true", help="also read with temperatures fitted on val")
     return parse_args(parser, argv)
 
 
@@ -60,11 +62,13 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     filters = args.filters.split(",")
     rows = []
-    for mode in ("none", "mirror"):
+    readings = [(mode, calibrated) for calibrated in (False, True)[: 1 + args.calibrate] for mode in ("none", "mirror")]
+    for tta, calibrated in readings:
+        mode = f"{tta}+calibrate" if calibrated else tta
         specs = args.out / f"specs_tta_{mode}_{args.split}.h5"
         if not specs.exists():
             plans("infer", str(args.dataset), str(args.run), "--split", args.split, "--k", str(args.k),
-                  "--tta", mode, "--out", str(specs))
+                  "--tta", tta, *(["--calibrate"] if calibrated else []), "--out", str(specs))
         summary = json.loads(Path(f"{specs}.summary.json").read_text())
         accuracy = {}
         for filter_mode in [] if args.no_solve else filters:

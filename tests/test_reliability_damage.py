@@ -107,6 +107,16 @@ def test_a_checkpoint_window_of_another_shape_is_named(karel_dataset, tmp_path):
                 "checkpoint.pt", *words)
 
 
+def test_a_checkpoint_average_that_is_not_tensors_is_named(karel_dataset, tmp_path):
+    base = tmp_path / "inputs"
+    fuzz_cli.make_inputs(base)
+    state = torch.load(base / "run" / "checkpoint.pt", weights_only=True)
+    for average, words in (([1, 2], ("'ema'", "list")), ({"cnn.net.0.weight": 1.5}, ("ema.cnn.net.0.weight", "float"))):
+        state["ema"] = average
+        torch.save(state, base / "run" / "checkpoint.pt")
+        refused(invoke("infer", base / "ds", base / "run", "--out", tmp_path / "specs.h5"), "checkpoint.pt", *words)
+
+
 def test_a_prior_count_beyond_any_training_split_is_refused(dataset, tmp_path):
     """A count of 2**63 made one symbol's smoothed probability 1.0 in floats, and the prior divides by
     1 minus it (ZeroDivisionError while choosing)."""

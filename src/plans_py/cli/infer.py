@@ -28,8 +28,13 @@ from plans_py.cli.common import check_device_option
 @click.option("--tta", type=click.Choice(("none", "mirror")), default="none", show_default=True,
               help="Network only: 'mirror' also reads every ViZDoom demonstration mirrored left-right and "
                    "decodes the average of the two readings (aligned and paired networks; twice the time).")
+@click.option("--calibrate", is_flag=True,
+              help="Network only: fit one temperature for the actions and one for the perceptions on the val "
+                   "split (aligned and paired networks) and divide the logits by them: same tokens, confidences "
+                   "closer to the accuracy.")
 def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, split: str, k: int | None,
-          batch_size: int, device: str, noise: float, seed: int, step: int | None, tta: str) -> None:
+          batch_size: int, device: str, noise: float, seed: int, step: int | None, tta: str,
+          calibrate: bool) -> None:
     """Write OUT (specs.h5): per program and seen demonstration, the inferred actions and perceptions
     with a confidence per token.
 
@@ -44,6 +49,8 @@ def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, spli
         raise click.UsageError("--noise is for --oracle specs only")
     if oracle and tta != "none":
         raise click.UsageError("--tta is for a network's specs only, not --oracle")
+    if oracle and calibrate:
+        raise click.UsageError("--calibrate is for a network's specs only, not --oracle")
     if oracle and step is not None:
         raise click.UsageError("--step is for a network's kept checkpoints only, not --oracle")
 
@@ -65,7 +72,7 @@ def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, spli
                 raise click.ClickException(f"network inference is unavailable here ({error}); use --oracle") from None
 
             summary = infer_specs(dataset_dir, run_dir, out, split=split, k=k, batch_size=batch_size,
-                                  device=device, progress=bar, step=step, tta=tta)
+                                  device=device, progress=bar, step=step, tta=tta, calibrate=calibrate)
     # Kept beside the specs so that reports can quote it (e.g. inference time per program).
     write_summary(out, summary)
     click.echo(", ".join(f"{key}: {value}" for key, value in summary.items() if key != "calibration"))

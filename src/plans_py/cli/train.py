@@ -20,7 +20,9 @@ from plans_py.neural.model import ARCHITECTURES
               help="plans (the paper's seq2seq, default), aligned (ours: per-frame heads, no decoder) or paired "
                    "(ours: aligned with a CNN over each frame pair, for ViZDoom); docs/neural.md.")
 @click.option("--steps", type=click.IntRange(1), help="Total training steps (default 10000).")
-@click.option("--batch-size", type=click.IntRange(1), help="Programs per step, k demos each (default 32).")
+@click.option("--batch-size", type=click.IntRange(1),
+              help="Programs per step, k demos each (default 32); frame pairs per step with [train] "
+                   "sampling = \"pairs\".")
 @click.option("--device", callback=check_device_option,
               help="cpu (default), cuda or cuda:N; CUDA trains under bf16 autocast.")
 @click.option("--seed", type=int, help="Seed of initialisation and batch order (default 0).")

@@ -84,7 +84,8 @@ def _unsafe_reason(error: Exception) -> str:
 
 # The fields every consumer reads (train's resume, infer, `plans reproduce`'s stage checks), and their types.
 _REQUIRED = {"arch": str, "shapes": dict, "config": dict, "step": int, "model": dict, "optimizer": dict}
-_OPTIONAL = {"dataset": str, "dataset_identity": str, "elapsed_s": (int, float), "metrics_window": dict}
+_OPTIONAL = {"dataset": str, "dataset_identity": str, "elapsed_s": (int, float), "metrics_window": dict,
+             "ema": dict}
 # The running loss sums since the last metrics row (neural/train.py `_Window`).
 _WINDOW = {"sums": dict, "count": int, "seconds": (int, float)}
 _SHAPE_FIELDS = {"env": str, "frame": (list, tuple), "num_actions": int, "num_perceptions": int, "max_len": int}
@@ -127,9 +128,10 @@ def check_fields(path: Path, state: object) -> None:
     k = state["config"].get("k")
     if isinstance(k, bool) or not isinstance(k, int) or k < 1:
         raise CheckpointError(f"{path}: field 'config.k' is {k!r}, expected an integer >= 1")
-    for key, value in state["model"].items():
-        if not isinstance(value, torch.Tensor):
-            raise CheckpointError(f"{path}: field 'model.{key}' is {type(value).__name__}, expected a tensor")
+    for field in ("model", "ema"):
+        for key, value in (state.get(field) or {}).items():
+            if not isinstance(value, torch.Tensor):
+                raise CheckpointError(f"{path}: field '{field}.{key}' is {type(value).__name__}, expected a tensor")
 
 
 def restore(path: Path, module: torch.nn.Module | torch.optim.Optimizer, saved: dict) -> None:

@@ -17,6 +17,8 @@ import torch
 
 from plans_py.formats.specs import DemoSpec, ProgramSpec, SpecsWriter
 from plans_py.identity import dataset_identity
+from plans_py.neural.average import averaged_state
+from plans_py.neural.calibrate import fit_temperatures
 from plans_py.neural.checkpoint import CHECKPOINT, check_compatible, kept_path, load_checkpoint, restore
 from plans_py.neural.data import Shapes, load_split
 from plans_py.neural.metrics import CALIBRATION_EDGES, calibration_counts, exact_demos
@@ -27,9 +29,10 @@ from plans_py.provenance import provenance
 
 
 def model_from_checkpoint(path: Path, state: dict, device: torch.device) -> torch.nn.Module:
-    """The trained model of a loaded checkpoint, in eval mode (batch norm on its moving averages)."""
+    """The trained model of a loaded checkpoint, in eval mode (batch norm on its moving averages), with
+    the averaged weights where the run kept an average (`[train] ema`, neural/average.py)."""
     model = build_model(state["arch"], Shapes.from_dict(state["shapes"]))
-    restore(path, model, state["model"])
+    restore(path, model, averaged_state(state["model"], state.get("ema")))
     return model.to(device).eval()
 
 
@@ -58,14 +61,16 @@ def demo_specs(prediction: Prediction, row: int, k: int) -> tuple[list[DemoSpec]
 def infer_specs(
     dataset_dir: Path, run_dir: Path, out: Path, split: str = "test", k: int | None = None, batch_size: int = 32,
     device: str = "cpu", progress: Callable[[int, int], None] | None = None, step: int | None = None,
-    tta: str = "none",
+    tta: str = "none", calibrate: bool = False,
 ) -> dict:
     """Decode the first k seen demos of every program of `split` into `out` (specs.h5); return a summary,
     with the confidence calibration of the specs' tokens against the dataset's ground truth.
 
     k defaults to the k the network was trained with (capped by what the dataset stores); `step` takes
     the checkpoint kept at that step (checkpoints/step_N.pt) instead of the last one; `tta` "mirror" reads
-    every ViZDoom demonstration mirrored as well and decodes the average (neural/tta.py)."""
+    every ViZDoom demonstration mirrored as well and decodes the average (neural/tta.py); `calibrate`
+    first fits one temperature per head on the val split's first k demos and divides the logits by it
+    (neural/calibrate.py): the tokens stay, the confidences move towards the accuracy."""
     torch_device = resolve_device(device)
     state = load_checkpoint(run_dir, step=step)
     checkpoint_file = Path(run_dir) / CHECKPOINT if step is None else kept_path(run_dir, step)
@@ -75,9 +80,17 @@ def infer_specs(
     check_compatible(checkpoint_file, state, data.shapes)
     arch = state["arch"]
     check_tta(tta, data.shapes.env, arch)
+    if calibrate and arch not in ("aligned", "paired"):
+        raise ValueError(f"--calibrate needs a frame-aligned network (aligned or paired); this one is {arch!r}, "
+                         "whose greedy decoding gives no per-token distributions to scale")
     model = model_from_checkpoint(checkpoint_file, state, torch_device)
+    temperatures = None
+    if calibrate:
+        with autocast(torch_device):
+            temperatures = fit_temperatures(model, load_split(dataset_dir, "val", k=k), torch_device, tta)
+    calibrated = {} if temperatures is None else {"temperatures": temperatures.to_dict()}
     meta = provenance("plans infer", dataset=str(dataset_dir), run=str(run_dir), split=split, k=k,
-                      checkpoint_step=int(state["step"]), arch=arch, tta=tta)
+                      checkpoint_step=int(state["step"]), arch=arch, tta=tta, **calibrated)
     exact_demo_count = exact_program_count = dropped_total = 0
     calibration = {name: {"tokens": [0] * (len(CALIBRATION_EDGES) - 1), "correct": [0] * (len(CALIBRATION_EDGES) - 1)}
                    for name in ("action", "perception")}
@@ -89,7 +102,7 @@ def infer_specs(
             rows = np.arange(begin, min(begin + batch_size, len(data)))
             frames, lengths, actions, percepts = to_device(data, rows, torch_device)
             with torch.no_grad(), autocast(torch_device):
-                prediction = decode(model, frames, lengths, tta)
+                prediction = decode(model, frames, lengths, tta, temperatures)
             exact = exact_demos(prediction, lengths, actions, percepts).view(len(rows), k).cpu()
             exact_demo_count += int(exact.sum())
             exact_program_count += int(exact.all(dim=1).sum())
@@ -109,6 +122,6 @@ def infer_specs(
         "exact_demo_fraction": exact_demo_count / (programs * k),
         "exact_program_fraction": exact_program_count / programs,
         "seconds_per_program": seconds / programs, "arch": arch, "k": k, "split": split, "out": str(out),
-        "checkpoint_step": int(state["step"]), "tta": tta,
+        "checkpoint_step": int(state["step"]), "tta": tta, **calibrated,
         "calibration": {"edges": list(CALIBRATION_EDGES), **calibration},
     }

@@ -68,6 +68,9 @@ class Targets:
 
     actions: torch.Tensor  # [N, T] long: action indices, then <e>, then IGNORE
     perceptions: torch.Tensor  # [N, T, P] long in {0, 1}, IGNORE past the last state
+    # [P, 2] weight of each primitive's false and true class in the perception loss ([train]
+    # balance_perceptions, neural/balance.py); None: every token weighs the same.
+    perception_weights: torch.Tensor | None = None
 
 
 @dataclass(frozen=True)
@@ -142,15 +145,22 @@ def valid_mask(lengths: torch.Tensor, steps: int) -> torch.Tensor:
     return torch.arange(steps, device=lengths.device)[None, :] < lengths[:, None]
 
 
-def perception_loss(logits: torch.Tensor, targets: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """logits [N, T, P, 2], targets [N, T, P] (IGNORE past the end): summed per-primitive mean CE, accuracy."""
+def perception_loss(logits: torch.Tensor, targets: torch.Tensor,
+                    weights: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """logits [N, T, P, 2], targets [N, T] (IGNORE past the end): summed per-primitive mean CE, accuracy.
+
+    With `weights` [P, 2] each primitive's mean is weighted by class (sum of w[y] CE / sum of w[y])."""
     p = logits.shape[2]
     per_primitive = F.cross_entropy(
         logits.permute(0, 3, 1, 2).float(), targets, ignore_index=IGNORE, reduction="none"
     )  # [N, T, P]
     valid = targets != IGNORE
-    counts = valid.sum(dim=(0, 1)).clamp(min=1)
-    loss = (per_primitive.sum(dim=(0, 1)) / counts).sum()
+    if weights is None:
+        counts = valid.sum(dim=(0, 1)).clamp(min=1)
+        loss = (per_primitive.sum(dim=(0, 1)) / counts).sum()
+    else:
+        token_weights = torch.where(valid, weights[torch.arange(p, device=targets.device), targets.clamp(min=0)], 0.0)
+        loss = ((per_primitive * token_weights).sum(dim=(0, 1)) / token_weights.sum(dim=(0, 1)).clamp(min=1e-12)).sum()
     correct = (logits.argmax(-1) == targets) & valid
     accuracy = correct.sum().float() / valid.sum().clamp(min=1) if p else loss.new_zeros(())
     return loss, accuracy
@@ -311,7 +321,7 @@ class PlansModel(SpecModel):
         a_logits = self.action_out(action_hidden)
         a_loss, a_acc = action_loss(a_logits, action_targets)
         p_logits = self.perception_out(perception_hidden).unflatten(-1, (self.shapes.num_perceptions, 2))
-        p_loss, p_acc = perception_loss(p_logits, perception_targets)
+        p_loss, p_acc = perception_loss(p_logits, perception_targets, targets.perception_weights)
         return Logits(a_logits, p_logits), Losses(a_loss + p_loss, a_loss, p_loss, a_acc, p_acc)
 
     @torch.no_grad()
@@ -408,7 +418,7 @@ class AlignedModel(SpecModel):
         action_targets = targets.actions[:, : steps - 1]
         action_targets = action_targets.masked_fill(action_targets == self.end_token, IGNORE)
         a_loss, a_acc = action_loss(action_logits, action_targets)
-        p_loss, p_acc = perception_loss(perception_logits, targets.perceptions[:, :steps])
+        p_loss, p_acc = perception_loss(perception_logits, targets.perceptions[:, :steps], targets.perception_weights)
         return logits, Losses(a_loss + p_loss, a_loss, p_loss, a_acc, p_acc)
 
     @torch.no_grad()

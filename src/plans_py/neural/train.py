@@ -10,6 +10,7 @@ all perceptions are exactly right.
 from __future__ import annotations
 
 import contextlib
+import copy
 import csv
 import dataclasses
 import io
@@ -28,6 +29,7 @@ from plans_py.config_values import (
     Table,
     check_device,
     check_keys,
+    expect_bool,
     expect_choice,
     expect_device,
     expect_float,
@@ -38,6 +40,8 @@ from plans_py.config_values import (
 from plans_py.files import AppendFile, write_json_atomic, write_text_atomic
 from plans_py.identity import dataset_identity
 from plans_py.neural.augment import AUGMENTATIONS, augment, check_augmentation
+from plans_py.neural.average import averaged_state, start_average, update_average
+from plans_py.neural.balance import class_weights
 from plans_py.neural.checkpoint import (
     CHECKPOINT,
     CONFIG,
@@ -54,6 +58,7 @@ from plans_py.neural.data import Shapes, SplitArrays, load_split
 from plans_py.neural.keep import keep_steps as fraction_steps
 from plans_py.neural.metrics import exact_demos, token_accuracies
 from plans_py.neural.model import ARCHITECTURES, Losses, Targets, build_model
+from plans_py.neural.pairs import FramePairs, load_pairs
 from plans_py.provenance import provenance
 
 if TYPE_CHECKING:
@@ -69,6 +74,10 @@ _POSITIVE_INTS = ("steps", "batch_size", "k", "checkpoint_every", "log_every", "
 # [train] keys that say how to launch training, not what it computes: read by `plans reproduce`
 # (torchrun processes, neural/distributed.py), accepted and checked here, never part of TrainConfig.
 LAUNCH_KEYS = ("nproc_per_node",)
+# How a step's batch is drawn: `batch_size` programs with k demos each, or `batch_size` frame pairs from
+# every demo of every training program (neural/pairs.py; only for the frame-aligned networks).
+SAMPLINGS = ("programs", "pairs")
+PAIR_ARCHITECTURES = ("aligned", "paired")
 
 
 class TrainConfigError(ValueError):
@@ -81,8 +90,10 @@ class TrainConfig:
 
     arch: str = "plans"
     steps: int = 10000
-    batch_size: int = 32  # programs per step; each brings k demonstrations
+    batch_size: int = 32  # programs per step, each with k demonstrations (sampling "pairs": frame pairs per step)
     k: int = 10
+    sampling: str = "programs"  # or "pairs" (SAMPLINGS)
+    pairs_unseen: bool = False  # sampling "pairs": draw from the training programs' unseen demos too
     lr: float = 1e-3  # Adam
     # From this fraction of `steps` on, the learning rate falls linearly to 0 at the last step; 1.0 keeps
     # it constant, as in the paper. (For `aligned`, a decay over the whole run measured far worse than
@@ -92,6 +103,11 @@ class TrainConfig:
     # left-right or not (neural/augment.py)
     augment: str = "none"
     clip_norm: float = 20.0  # global gradient-norm clipping
+    # Decay of an exponential moving average of the weights, which evaluation and inference then read
+    # (neural/average.py); 0: none, the last step's weights.
+    ema: float = 0.0
+    # Weigh each perception primitive's false and true tokens equally in the loss (neural/balance.py).
+    balance_perceptions: bool = False
     checkpoint_every: int = 200
     # Fractions of `steps` at which a copy of the checkpoint is kept as checkpoints/step_N.pt (N =
     # round(fraction * steps), at least 1): the same network at several points of its training, i.e.
@@ -117,8 +133,17 @@ class TrainConfig:
                 raise TrainConfigError(f"{name} must be an integer, got {getattr(self, name)!r}")
             if getattr(self, name) < 1:
                 raise TrainConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if isinstance(self.ema, bool) or not isinstance(self.ema, int | float) or not 0.0 <= self.ema < 1.0:
+            raise TrainConfigError(f"ema must be within [0, 1), got {self.ema!r}")
         if not 0.0 <= self.lr_decay_start <= 1.0:
             raise TrainConfigError(f"lr_decay_start must be within [0, 1], got {self.lr_decay_start}")
+        if self.sampling not in SAMPLINGS:
+            raise TrainConfigError(f"sampling is {self.sampling!r}; expected one of {', '.join(SAMPLINGS)}")
+        if self.sampling == "pairs" and self.arch not in PAIR_ARCHITECTURES:
+            raise TrainConfigError(f"sampling = \"pairs\" trains a frame-aligned network "
+                                   f"({' or '.join(PAIR_ARCHITECTURES)}), not arch {self.arch!r}")
+        if self.pairs_unseen and self.sampling != "pairs":
+            raise TrainConfigError("pairs_unseen = true needs sampling = \"pairs\"")
         if self.augment not in AUGMENTATIONS:
             raise TrainConfigError(f"augment is {self.augment!r}; expected one of {', '.join(AUGMENTATIONS)}")
         if (expected := check_device(self.device)) is not None:
@@ -138,9 +163,13 @@ def train_table_values(table: Table) -> dict:
     values.update(
         arch=expect_choice(table, "arch", ARCHITECTURES, None),
         augment=expect_choice(table, "augment", AUGMENTATIONS, None),
+        sampling=expect_choice(table, "sampling", SAMPLINGS, None),
+        pairs_unseen=expect_bool(table, "pairs_unseen", None),
         lr=expect_float(table, "lr", None, minimum=0, min_open=True),
         lr_decay_start=expect_float(table, "lr_decay_start", None, minimum=0, maximum=1),
         clip_norm=expect_float(table, "clip_norm", None, minimum=0, min_open=True),
+        ema=expect_float(table, "ema", None, minimum=0, maximum=1),  # 1 itself: refused by TrainConfig
+        balance_perceptions=expect_bool(table, "balance_perceptions", None),
         seed=expect_int(table, "seed", None, minimum=0),
         device=expect_device(table, "device", None),
         keep_checkpoints=expect_fractions(table, "keep_checkpoints"),
@@ -297,26 +326,31 @@ def _build(
 
 
 def training_batch(
-    config: TrainConfig, split: SplitArrays, step: int, device: torch.device, rank: Rank | None = None,
+    config: TrainConfig, split: SplitArrays | FramePairs, step: int, device: torch.device, rank: Rank | None = None,
+    weights: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, Targets]:
     """The (augmented) batch of 0-based step `step`: frames, lengths and targets, fixed by (seed, step);
-    under torchrun `rank`'s share of it (neural/distributed.py)."""
+    under torchrun `rank`'s share of it (neural/distributed.py); `weights` [P, 2] the perception
+    classes' loss weights (`balance_perceptions`)."""
     rng = batch_rng(config.seed, step)
     rows = batch_rows(rng, len(split), config.batch_size)
-    if rank is not None:
-        rows, rng = rank.share(rows, rng, config.k)
-    frames, lengths, actions, percepts = to_device(split, rows, device)
+    if isinstance(split, FramePairs):
+        frames, lengths, actions, percepts = (t.to(device) for t in split.batch(rows))
+    else:
+        if rank is not None:
+            rows, rng = rank.share(rows, rng, config.k)
+        frames, lengths, actions, percepts = to_device(split, rows, device)
     frames, actions, percepts = augment(config.augment, rng, frames, actions, percepts)
-    return frames, lengths, Targets(actions, percepts)
+    return frames, lengths, Targets(actions, percepts, weights)
 
 
 def training_step(
-    model: nn.Module, optimizer: torch.optim.Optimizer, config: TrainConfig, split: SplitArrays, step: int,
-    device: torch.device, rank: Rank | None = None,
+    model: nn.Module, optimizer: torch.optim.Optimizer, config: TrainConfig, split: SplitArrays | FramePairs, step: int,
+    device: torch.device, rank: Rank | None = None, weights: torch.Tensor | None = None,
 ) -> Losses:
     """One optimiser step on step `step`'s batch through `model(...)` (so hooks, DDP and torch.compile see
     it); returns the losses of the batch before the update."""
-    frames, lengths, targets = training_batch(config, split, step, device, rank)
+    frames, lengths, targets = training_batch(config, split, step, device, rank, weights)
     for group in optimizer.param_groups:
         group["lr"] = lr_at(config, step)
     with autocast(device):
@@ -371,6 +405,7 @@ class _Window:
 def _checkpoint_state(
     config: TrainConfig, shapes: Shapes, step: int, model: nn.Module, optimizer: torch.optim.Optimizer,
     dataset: str, identity: str, elapsed_s: float, window: dict | None = None,
+    average: dict | None = None,
 ) -> dict:
     return {
         "arch": config.arch, "shapes": shapes.to_dict(), "config": dataclasses.asdict(config), "step": step,
@@ -380,6 +415,7 @@ def _checkpoint_state(
         "elapsed_s": elapsed_s,
         # The losses summed since the last metrics row (_Window.state).
         "metrics_window": window,
+        **({"ema": average} if average is not None else {}),
     }
 
 
@@ -409,7 +445,13 @@ def train(
     recorded_dataset = str(dataset_dir)
     if state is not None:
         recorded_dataset = check_same_dataset(run_dir / "checkpoint.pt", state, dataset_dir, identity, log)
-    train_split = load_split(dataset_dir, "train", k=config.k)
+    if config.sampling == "pairs":
+        if rank is not None:
+            raise TrainConfigError("sampling = \"pairs\" runs in one process; torchrun shares program batches only")
+        train_split: SplitArrays | FramePairs = load_pairs(dataset_dir, "train", config.k, config.pairs_unseen)
+        log(f"sampling pairs: {len(train_split)} frame pairs of {train_split.demos} demos")
+    else:
+        train_split = load_split(dataset_dir, "train", k=config.k)
     val_split = load_split(dataset_dir, "val", k=config.k, limit=config.eval_programs)
     shapes = train_split.shapes
     try:
@@ -429,9 +471,31 @@ def train(
     started = time.perf_counter()
     keep = set(keep_steps(config))
 
+    weights = None
+    if config.balance_perceptions and rank is not None:
+        raise TrainConfigError("balance_perceptions runs in one process: torchrun's ranks weigh their shares by "
+                               "token counts, which class weights would change")
+    if config.balance_perceptions:
+        targets = train_split.perceptions if isinstance(train_split, FramePairs) else train_split.perception_targets
+        weights = torch.from_numpy(class_weights(targets, shapes.num_perceptions)).to(device)
+        log(f"perception class weights (false, true): {weights.tolist()}")
+    average = None
+    if config.ema:
+        saved_average = None if state is None else state.get("ema")
+        average = start_average(model) if saved_average is None else {
+            key: value.to(device) for key, value in saved_average.items()}
+
+    def evaluated() -> nn.Module:
+        """The network validation reads: the model, or a copy holding the averaged weights."""
+        if average is None:
+            return model
+        reader = copy.deepcopy(model)
+        reader.load_state_dict(averaged_state(model.state_dict(), average))
+        return reader
+
     def checkpoint() -> None:
         saved = _checkpoint_state(config, shapes, step, model, optimizer, recorded_dataset, identity,
-                                  elapsed_before + time.perf_counter() - started, window.state())
+                                  elapsed_before + time.perf_counter() - started, window.state(), average)
         # The copy first: a crash between the two writes resumes from an earlier step and redoes this one
         # with the same batches, rewriting the same copy.
         if step in keep:
@@ -447,13 +511,15 @@ def train(
         progress(step, config.steps, {})
     try:
         while step < config.steps:
-            window.add(training_step(trained, optimizer, config, train_split, step, device, rank))
+            window.add(training_step(trained, optimizer, config, train_split, step, device, rank, weights))
+            if average is not None:
+                update_average(average, model, config.ema, step)
             step += 1
             last = step == config.steps
             if writes and (step % config.log_every == 0 or last):
-                row = window.row(step, config.batch_size * config.k)
+                row = window.row(step, config.batch_size * (1 if config.sampling == "pairs" else config.k))
                 if step % config.eval_every == 0 or last:
-                    row.update({key: f"{value:.6f}" for key, value in evaluate(model, val_split, device).items()})
+                    row.update({key: f"{value:.6f}" for key, value in evaluate(evaluated(), val_split, device).items()})
                 row["elapsed_s"] = f"{elapsed_before + time.perf_counter() - started:.1f}"
                 metrics_file.write(_csv_lines([row]))
                 last_row = row

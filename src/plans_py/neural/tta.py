@@ -17,11 +17,16 @@ forward pass: about twice the inference time (`benchmarks/tta.py` measures it wi
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import torch
 
 from plans_py.neural.augment import mirror_action_table, mirror_batch
 from plans_py.neural.model import AlignedModel, Prediction
+
+if TYPE_CHECKING:
+    from plans_py.neural.calibrate import Temperatures
 
 TTA_MODES = ("none", "mirror")
 TTA_ENVS = {"mirror": "vizdoom"}
@@ -47,13 +52,13 @@ def _mean_log_probs(first: torch.Tensor, second: torch.Tensor) -> torch.Tensor:
 
 
 @torch.no_grad()
-def decode(model: torch.nn.Module, frames: torch.Tensor, lengths: torch.Tensor, mode: str = "none") -> Prediction:
-    """`model.decode(frames, lengths)`, or with `mode` "mirror" the decoding of both readings averaged."""
-    if mode == "none":
-        return model.decode(frames, lengths)
-    if not isinstance(model, AlignedModel):
-        raise ValueError(f"tta {mode!r} needs a frame-aligned network (aligned or paired)")
+def token_logits(model: AlignedModel, frames: torch.Tensor, lengths: torch.Tensor,
+                 mode: str = "none") -> tuple[int, torch.Tensor, torch.Tensor]:
+    """A frame-aligned network's (steps, action logits, perception logits), with `mode` "mirror" the
+    logarithms of both readings' averaged distributions."""
     steps, actions, perceptions = model._logits(frames, lengths)
+    if mode == "none":
+        return steps, actions, perceptions
     everyone = np.ones(len(frames), dtype=bool)
     no_targets = torch.zeros(frames.shape[:2], dtype=torch.long, device=frames.device)
     mirrored_frames, _, _ = mirror_batch(everyone, frames, no_targets, no_targets)
@@ -62,5 +67,20 @@ def decode(model: torch.nn.Module, frames: torch.Tensor, lengths: torch.Tensor, 
     # inverse, so column a of the recorded reading is column mirror(a) of the mirrored one.
     table = mirror_action_table(actions.shape[-1]).to(actions.device)
     mirrored_actions = mirrored_actions.index_select(-1, table)
-    return model.decode_logits(lengths, steps, _mean_log_probs(actions, mirrored_actions),
-                               _mean_log_probs(perceptions, mirrored_perceptions))
+    return steps, _mean_log_probs(actions, mirrored_actions), _mean_log_probs(perceptions, mirrored_perceptions)
+
+
+@torch.no_grad()
+def decode(model: torch.nn.Module, frames: torch.Tensor, lengths: torch.Tensor, mode: str = "none",
+           temperatures: Temperatures | None = None) -> Prediction:
+    """`model.decode(frames, lengths)`, or with `mode` "mirror" the decoding of both readings averaged;
+    with `temperatures` (neural/calibrate.py) each head's logits divided by its temperature first."""
+    if mode == "none" and temperatures is None:
+        return model.decode(frames, lengths)
+    if not isinstance(model, AlignedModel):
+        what = f"tta {mode!r}" if mode != "none" else "--calibrate"
+        raise ValueError(f"{what} needs a frame-aligned network (aligned or paired)")
+    steps, actions, perceptions = token_logits(model, frames, lengths, mode)
+    if temperatures is not None:
+        actions, perceptions = actions / temperatures.action, perceptions / temperatures.perception
+    return model.decode_logits(lengths, steps, actions, perceptions)

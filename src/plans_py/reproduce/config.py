@@ -66,6 +66,7 @@ class ExperimentConfig:
     infer_k: tuple[int, ...] = (10,)
     infer_batch_size: int = 32
     infer_tta: str = "none"  # test-time augmentation of the network's inference (neural/tta.py)
+    infer_calibrate: bool = False  # temperatures fitted on val (neural/calibrate.py)
     oracle: bool = True
     noise: tuple[float, ...] = ()  # --oracle --noise p specs, solved with every filter (docs/specs.md)
     filters: tuple[str, ...] = FILTERS
@@ -100,7 +101,7 @@ _TABLES = {
     "experiment": ("name", "env", "seeds", "device"),
     "dataset": None,  # keys depend on the env: plans_py.data.dataset_config
     "train": None,  # plans_py.neural.train.train_table_values
-    "infer": ("split", "k", "batch_size", "oracle", "noise", "tta"),
+    "infer": ("split", "k", "batch_size", "oracle", "noise", "tta", "calibrate"),
     "solve": ("filters", "backend", "profile", "variants", "timeout", "workers"),
     "prior": ("kind",),
     "executor": ("kind", "address", "cpus_per_task"),
@@ -175,6 +176,10 @@ def load_config(path: str | Path) -> ExperimentConfig:
             check_tta(tta, benchmark_environment(env), train_values.get("arch") or "plans")
     except ValueError as error:
         raise ConfigError(f"{infer.where('tta')}: {error}") from None
+    calibrate = expect_bool(infer, "calibrate", False)
+    if calibrate and seeds and (train_values.get("arch") or "plans") not in ("aligned", "paired"):
+        raise ConfigError(f"{infer.where('calibrate')}: temperatures are fitted for a frame-aligned network "
+                          f"(aligned or paired), not [train] arch {train_values.get('arch') or 'plans'!r}")
     executor = tables["executor"]
     try:
         executor_spec = ExecutorSpec(expect_choice(executor, "kind", EXECUTORS, "local"),
@@ -193,6 +198,7 @@ def load_config(path: str | Path) -> ExperimentConfig:
         infer_k=tuple(expect_int_list(infer, "k", [10], minimum=1, scalar_ok=True, empty_ok=False)),
         infer_batch_size=expect_int(infer, "batch_size", 32, minimum=1),
         infer_tta=tta,
+        infer_calibrate=calibrate,
         oracle=oracle,
         noise=tuple(expect_probability_list(infer, "noise")),
         filters=tuple(expect_choice_list(solve, "filters", FILTERS, list(FILTERS))),

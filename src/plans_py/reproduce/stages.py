@@ -191,6 +191,8 @@ def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -
     # before it existed keep their recorded settings.
     tta = [] if config.infer_tta == "none" else ["--tta", config.infer_tta]
     tta_setting = {} if config.infer_tta == "none" else {"[infer] tta": config.infer_tta}
+    if config.infer_calibrate:  # likewise
+        tta, tta_setting = [*tta, "--calibrate"], {**tta_setting, "[infer] calibrate": True}
     for k in config.infer_k:
         common = ["--split", config.infer_split, "--k", str(k)]
         if config.oracle:
