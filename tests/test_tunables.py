@@ -63,7 +63,7 @@ def redraw() -> None:
 SAW_TEST = {
     "search.nested_after_every_filter_step": "test",
     "search.nested_bounds.karel": "test",
-    "infer.tta": "test",
+    "infer.tta.ifelse": "test",
     "train.arch.karel": "test",
     "neural.aligned_max_layer_features": "val and test",
     "search.widest_candidates": "test, then val",

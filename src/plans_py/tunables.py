@@ -68,6 +68,8 @@ VIZDOOM_QUICK = ("vizdoom-quick", "vizdoom-quick-choice", "vizdoom-quick-ksweep"
 VIZDOOM_MEDIUM = ("vizdoom-medium", "vizdoom-medium-choice", "vizdoom-medium-choice-val",
                   "vizdoom-ifelse-medium", "vizdoom-ifelse-medium-choice")
 VIZDOOM_PAPER = ("vizdoom-paper", "vizdoom-ifelse-paper")
+VIZDOOM_MEDIUM_MAIN = ("vizdoom-medium", "vizdoom-medium-choice", "vizdoom-medium-choice-val")
+VIZDOOM_IFELSE_MEDIUM = ("vizdoom-ifelse-medium", "vizdoom-ifelse-medium-choice")
 PRIOR_CONFIGS = ("karel-full-choice", "karel-oracle-choice", "karel-oracle-choice-rosette", "karel-quick-choice",
                  "vizdoom-ifelse-medium-choice", "vizdoom-ifelse-quick-choice", "vizdoom-medium-choice",
                  "vizdoom-medium-choice-val", "vizdoom-quick-choice")
@@ -123,6 +125,7 @@ _FILTERING = "docs/synthesizer.md, \"Filtering\""
 _NESTED = "docs/synthesizer.md, \"Nested sketches\""
 _PRIOR_DOC = "docs/synthesizer.md, \"The program prior\""
 _TTA = "docs/results/vizdoom-ifelse-medium/NOTES.md, \"ViZDoom: test-time mirror\""
+_PERCEPTION = "docs/results/vizdoom-medium-perception/NOTES.md"
 _TRAINING = "docs/neural.md, \"Training\""
 _PLANS_PY = "profile plans-py (plans_py.synth.sketches)"
 
@@ -362,7 +365,19 @@ TUNABLES: tuple[Tunable, ...] = (
     ),
     # -- inference ------------------------------------------------------------------------------------------
     Tunable(
-        "infer.tta", "mirror", "test",
+        "infer.tta", "mirror", "val",
+        "python benchmarks/tta.py DATA RUN OUT --k 25 --backend z3 (val split; DATA vizdoom-medium's dataset, RUN each "
+        "of the two networks of benchmarks/pair_sampling.py)",
+        _PERCEPTION,
+        "ViZDoom demos read as recorded and mirrored; first picked on vizdoom-ifelse-medium's test programs, then "
+        "re-chosen on vizdoom-medium's 100 val programs with two networks: +1.8 and +1.5 points of exact demos, "
+        "dynamic filtering +3 and 0 programs of 100 (static -2 and -5), so mirror by exact demos and dynamic, "
+        "within one seed's noise",
+        "neural", "configs [infer] tta (plans infer --tta)",
+        configs=VIZDOOM_MEDIUM_MAIN, key="infer.tta",
+    ),
+    Tunable(
+        "infer.tta.ifelse", "mirror", "test",
         "python benchmarks/tta.py runs/vizdoom-ifelse-medium/dataset runs/vizdoom-ifelse-medium/models/seed_0 OUT "
         "--k 25 (test split)",
         _TTA,
@@ -371,7 +386,44 @@ TUNABLES: tuple[Tunable, ...] = (
         "neural", "configs [infer] tta (plans infer --tta)",
         rechoose="python benchmarks/tta.py runs/vizdoom-ifelse-medium/dataset "
                  "runs/vizdoom-ifelse-medium/models/seed_0 OUT --k 25 " + _VAL,
-        configs=VIZDOOM_MEDIUM, key="infer.tta",
+        configs=VIZDOOM_IFELSE_MEDIUM, key="infer.tta",
+    ),
+    Tunable(
+        "infer.calibrate", False, "val",
+        "python benchmarks/tta.py DATA RUN OUT --k 25 --calibrate --no-solve, then benchmarks/vizdoom_ceiling.py "
+        "DATA --specs ... (val split)",
+        _PERCEPTION,
+        "temperatures fitted on val came out 0.96-1.12 and the uncalibrated confidences' expected calibration "
+        "error is already under 1 % (0.96 % actions, 0.39 % perceptions), so the configs do not calibrate",
+        "neural", "plans infer --calibrate, [infer] calibrate (default false)",
+    ),
+    Tunable(
+        "train.ema", 0.0, "not recorded", "not recorded", _PERCEPTION,
+        "the weight average is built and tested but not yet measured against the last step's weights; off, so "
+        "the weights are the last step's as before",
+        "neural", "TrainConfig.ema (default)",
+        rechoose="plans train DATA --out RUN --config C.toml with [train] ema = 0.995 beside the same table without "
+                 "it, then python benchmarks/tta.py DATA RUN OUT --k 25 " + _VAL,
+    ),
+    Tunable(
+        "train.balance_perceptions", False, "val",
+        "plans train DATA --out RUN --config C.toml (vizdoom-medium's [train] table, 1,800 steps, with and without "
+        "balance_perceptions = true), then python benchmarks/tta.py DATA RUN OUT --k 25 (val split)",
+        _PERCEPTION,
+        "on vizdoom-medium's 100 val programs (one seed, 1,800 steps) the balanced loss cut exact demos from 55.0 to "
+        "45.2 % but raised dynamic filtering from 74 / 57 / 50 to 81 / 64 / 56 (84 / 67 / 58 with the mirror); "
+        "false by default until more seeds and the configs' 2,400 steps confirm it",
+        "neural", "TrainConfig.balance_perceptions (default)",
+    ),
+    Tunable(
+        "train.sampling", "programs", "val",
+        "python benchmarks/pair_sampling.py DATA OUT --config configs/vizdoom-medium.toml --steps 1800 "
+        "--pair-steps 2300 --pair-batch 256 --unseen (val split)",
+        _PERCEPTION,
+        "program batches (8 x 25 demos) against shuffled frame pairs (256 per step, seen and unseen demos): 52.9 % "
+        "of val demos exact after 20.7 min against 54.4 % after 25.2 min, and 41.5 % for pairs at 20.7 min: no "
+        "gain per CPU minute, so the configs keep the default",
+        "neural", "TrainConfig.sampling (default)",
     ),
     Tunable(
         "neural.aligned_max_layer_features", 1024, "val and test", "not recorded (the quick configuration, "
