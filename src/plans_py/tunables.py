@@ -398,12 +398,14 @@ TUNABLES: tuple[Tunable, ...] = (
         "neural", "plans infer --calibrate, [infer] calibrate (default false)",
     ),
     Tunable(
-        "train.ema", 0.0, "not recorded", "not recorded", _PERCEPTION,
-        "the weight average is built and tested but not yet measured against the last step's weights; off, so "
-        "the weights are the last step's as before",
+        "train.ema", 0.0, "val",
+        "plans train DATA --out RUN --config C.toml (vizdoom-medium's [train] table, 1,800 steps, with and without "
+        "ema = 0.995), then python benchmarks/tta.py DATA RUN OUT --k 25 (val split)",
+        _PERCEPTION,
+        "the average's validation curve rises without the last weights' swings (49.0 against 40.7 % of demos exact "
+        "at 1,050 steps), but after the decay it is level (55.1 against 55.0 %; dynamic 75 / 60 / 53 against "
+        "74 / 57 / 50): off, one seed",
         "neural", "TrainConfig.ema (default)",
-        rechoose="plans train DATA --out RUN --config C.toml with [train] ema = 0.995 beside the same table without "
-                 "it, then python benchmarks/tta.py DATA RUN OUT --k 25 " + _VAL,
     ),
     Tunable(
         "train.balance_perceptions", False, "val",
