@@ -319,6 +319,30 @@ def test_resumed_and_parallel_runs_give_the_same_dataset(game, small_dataset, tm
         generate_dataset(resumed, other)
 
 
+def test_a_locked_split_drops_the_excluded_program_strings_at_the_merge(game, small_dataset, tmp_path):
+    """The same seed draws the reference's own programs first: every one of them is dropped as excluded,
+    and the shards go on until the locked split is full of other programs."""
+    from plans_py.data.dataset import Dataset
+    from plans_py.data.exclusion import excluded_programs
+    from plans_py.data.vizdoom_dataset import generate_dataset
+    from plans_py.identity import dataset_identity
+
+    out, config = small_dataset
+    locked = dataclasses.replace(config, num_train=0, num_test=4, num_val=0)
+    exclude = excluded_programs(out, ("train", "test", "val"), "vizdoom", dataset_identity(out))
+    generate_dataset(tmp_path / "locked", locked, workers=2, exclude=exclude)
+
+    def strings(directory):
+        with Dataset(directory) as dataset:
+            return [" ".join(dataset.vocab.tokens[i] for i in dataset.program_tokens(p)) for p in dataset.ids]
+
+    assert len(strings(tmp_path / "locked")) == 4 and not set(strings(tmp_path / "locked")) & set(strings(out))
+    stats = json.loads((tmp_path / "locked" / "stats.json").read_text())
+    assert stats["dropped_excluded_program_strings"] >= 12
+    recorded = json.loads((tmp_path / "locked" / "generation.json").read_text())["exclude"]
+    assert recorded["programs"] == len(set(strings(out))) and recorded["identity"] == dataset_identity(out)
+
+
 def test_cli_generates_the_ifelse_dataset_and_shows_it(game, tmp_path):
     from click.testing import CliRunner
 

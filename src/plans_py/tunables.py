@@ -61,18 +61,20 @@ class Tunable:
 
 
 # The configs that share one set of training settings.
-KAREL_ALIGNED = ("karel-quick", "karel-quick-choice", "karel-quick-quality", "karel-full", "karel-full-choice")
+KAREL_ALIGNED = ("karel-quick", "karel-quick-choice", "karel-quick-quality", "karel-full", "karel-full-choice",
+                 "karel-full-locked")
 KAREL_PAPER = ("karel-paper",)
 VIZDOOM_QUICK = ("vizdoom-quick", "vizdoom-quick-choice", "vizdoom-quick-ksweep", "vizdoom-quick-quality",
                  "vizdoom-ifelse-quick", "vizdoom-ifelse-quick-choice", "vizdoom-ifelse-quick-ksweep")
-VIZDOOM_MEDIUM = ("vizdoom-medium", "vizdoom-medium-choice", "vizdoom-medium-choice-val",
-                  "vizdoom-ifelse-medium", "vizdoom-ifelse-medium-choice")
+VIZDOOM_MEDIUM = ("vizdoom-medium", "vizdoom-medium-choice", "vizdoom-medium-choice-val", "vizdoom-medium-locked",
+                  "vizdoom-ifelse-medium", "vizdoom-ifelse-medium-choice", "vizdoom-ifelse-medium-locked")
 VIZDOOM_PAPER = ("vizdoom-paper", "vizdoom-ifelse-paper")
-VIZDOOM_MEDIUM_MAIN = ("vizdoom-medium", "vizdoom-medium-choice", "vizdoom-medium-choice-val")
-VIZDOOM_IFELSE_MEDIUM = ("vizdoom-ifelse-medium", "vizdoom-ifelse-medium-choice")
-PRIOR_CONFIGS = ("karel-full-choice", "karel-oracle-choice", "karel-oracle-choice-rosette", "karel-quick-choice",
-                 "vizdoom-ifelse-medium-choice", "vizdoom-ifelse-quick-choice", "vizdoom-medium-choice",
-                 "vizdoom-medium-choice-val", "vizdoom-quick-choice")
+VIZDOOM_MEDIUM_MAIN = ("vizdoom-medium", "vizdoom-medium-choice", "vizdoom-medium-choice-val", "vizdoom-medium-locked")
+VIZDOOM_IFELSE_MEDIUM = ("vizdoom-ifelse-medium", "vizdoom-ifelse-medium-choice", "vizdoom-ifelse-medium-locked")
+PRIOR_CONFIGS = ("karel-full-choice", "karel-full-locked", "karel-oracle-choice", "karel-oracle-choice-rosette",
+                 "karel-quick-choice", "vizdoom-ifelse-medium-choice", "vizdoom-ifelse-medium-locked",
+                 "vizdoom-ifelse-quick-choice", "vizdoom-medium-choice", "vizdoom-medium-choice-val",
+                 "vizdoom-medium-locked", "vizdoom-quick-choice")
 PAPER_SCALE = ("karel-paper", "vizdoom-paper", "vizdoom-ifelse-paper")
 
 # Config keys that are not tunables, and why: they name what an experiment measures, its scale, or
@@ -81,6 +83,7 @@ PAPER_SCALE = ("karel-paper", "vizdoom-paper", "vizdoom-ifelse-paper")
 NOT_TUNABLE = {
     "experiment.*": "the run's name, environment, seeds and device: what is run, not how",
     "dataset.*": "the benchmark's data: its size (the experiment's scale) and the generator's seed and limits",
+    "locked.*": "the locked test split measured: its seed, its size and the splits whose programs it avoids",
     "train.checkpoint_every": "bookkeeping: when the checkpoint is written (a resumed run sees the same batches)",
     "train.keep_checkpoints": "bookkeeping: which steps are kept as copies (the spec-quality sweep's points)",
     "train.log_every": "bookkeeping: how often metrics.csv gets a line",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 from pathlib import Path
@@ -16,6 +17,9 @@ import click
               show_default=True, help="Where to write the results (JSON, written atomically).")
 @click.option("--split", type=click.Choice(["train", "test", "val"]), default="test", show_default=True,
               help="The dataset split the solutions were computed on.")
+@click.option("--train-from", type=click.Path(exists=True, file_okay=False, path_type=Path),
+              help="The dataset whose train split marks each program in_train or novel [default: DATASET_DIR]; "
+              "for a locked test split, the dataset the network and the prior were made from.")
 @click.option("--label", help="Column label for `plans compare` (default: backend, profile and filter).")
 @click.option("--semantic/--no-semantic", default=True, show_default=True,
               help="Also check semantic equivalence with the ground truth (Karel only).")
@@ -27,7 +31,8 @@ import click
               help="Skip the check that SOLUTIONS were solved from specs of DATASET_DIR (the dataset identity "
               "`plans solve` records in SOLUTIONS.meta.json), e.g. for a hand-made file without that meta file: "
               "solutions of another dataset are then scored against the wrong ground truth without a word.")
-def evaluate(dataset_dir: Path, solutions: Path, out: Path, split: str, label: str | None, semantic: bool,
+def evaluate(dataset_dir: Path, solutions: Path, out: Path, split: str, train_from: Path | None,
+             label: str | None, semantic: bool,
              semantic_max_actions: int | None, semantic_max_nodes: int | None, dataset_check: bool) -> None:
     """Score SOLUTIONS (solutions.jsonl from `plans solve`) against DATASET_DIR's ground truth.
 
@@ -55,19 +60,22 @@ def evaluate(dataset_dir: Path, solutions: Path, out: Path, split: str, label: s
     from plans_py.guards import check_output, dataset_files
     from plans_py.identity import dataset_identity
 
-    check_output(out, "results", [*dataset_files(dataset_dir), solutions, f"{solutions}.meta.json"])
+    reference_files = [] if train_from is None else dataset_files(train_from)
+    check_output(out, "results", [*dataset_files(dataset_dir), *reference_files, solutions,
+                                  f"{solutions}.meta.json"])
     parsed = read_solutions(solutions)
     identity = dataset_identity(dataset_dir)
     if dataset_check:
         warning = check_dataset_identity(solutions, dataset_dir, identity)
         if warning is not None:
             click.echo(f"warning: {warning}", err=True)
-    with Dataset(dataset_dir) as dataset:
+    with Dataset(dataset_dir) as dataset, contextlib.ExitStack() as stack:
+        trained_on = None if train_from is None else stack.enter_context(Dataset(train_from))
         num_split = len(dataset.split(split))
         check_ids(dataset, parsed, split)  # before the progress bar, so an error is one clean line
         bar = Progress(len(parsed.solutions), "evaluate")
         try:
-            results = evaluate_solutions(dataset, parsed, split, options, bar)
+            results = evaluate_solutions(dataset, parsed, split, options, bar, trained_on=trained_on)
         finally:
             bar.close()
         env = dataset.env
@@ -78,6 +86,8 @@ def evaluate(dataset_dir: Path, solutions: Path, out: Path, split: str, label: s
             dataset_identity=identity,
             env=env,
             split=split,
+            **({} if train_from is None else {"train_from": str(train_from),
+                                             "train_from_identity": dataset_identity(train_from)}),
             solutions=str(solutions),
             solutions_sha256=hashlib.sha256(solutions.read_bytes()).hexdigest(),
             solutions_provenance=parsed.provenance,

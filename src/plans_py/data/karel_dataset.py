@@ -28,6 +28,7 @@ import h5py
 import numpy as np
 
 from plans_py.data.defaults import KarelDatasetConfig
+from plans_py.data.exclusion import ExcludedPrograms
 from plans_py.data.karel_generator import (
     Demo,
     GeneratedProgram,
@@ -151,10 +152,11 @@ def _parallel_shard(config: KarelDatasetConfig, shard: int, codes: Sequence[str]
     return write_shard(path, accepted)
 
 
-def _candidate_blocks(config: KarelDatasetConfig) -> Iterator[list[str]]:
+def _candidate_blocks(config: KarelDatasetConfig, exclude: ExcludedPrograms | None) -> Iterator[list[str]]:
     """The candidate programs of shard 0, 1, ...: the program stream of the bit-exact mode with every
-    repeat dropped, cut into blocks of PARALLEL_SHARD_CANDIDATES."""
-    candidates = candidate_programs(config, WordStream(np.random.RandomState(config.seed)))
+    repeat and every excluded string dropped, cut into blocks of PARALLEL_SHARD_CANDIDATES."""
+    candidates = candidate_programs(config, WordStream(np.random.RandomState(config.seed)),
+                                    exclude.codes if exclude else ())
     while True:
         yield list(itertools.islice(candidates, PARALLEL_SHARD_CANDIDATES))
 
@@ -162,8 +164,12 @@ def _candidate_blocks(config: KarelDatasetConfig) -> Iterator[list[str]]:
 # -- the whole job -------------------------------------------------------------------------------------
 
 
-def _checkpoint_settings(config: KarelDatasetConfig, independent_shards: bool) -> dict:
-    return {"config": asdict(config), "mode": "parallel" if independent_shards else "bit-exact"}
+def _checkpoint_settings(config: KarelDatasetConfig, independent_shards: bool,
+                         exclude: ExcludedPrograms | None) -> dict:
+    settings = {"config": asdict(config), "mode": "parallel" if independent_shards else "bit-exact"}
+    if exclude is not None:  # only where used, so that datasets made before it keep their settings
+        settings["exclude"] = exclude.settings()
+    return settings
 
 
 def generate_dataset(
@@ -173,10 +179,12 @@ def generate_dataset(
     progress: Callable[[int], None] | None = None,
     independent_shards: bool | None = None,
     executor: ExecutorSpec = LOCAL,
+    exclude: ExcludedPrograms | None = None,
 ) -> Path:
     """Generate (or finish generating) a dataset into `out_dir`; returns the data file path.
 
-    `progress(n)` is called with the number of programs completed so far. `independent_shards`
+    `progress(n)` is called with the number of programs completed so far. `exclude` holds program
+    strings that are rejected as repeats are (data/exclusion.py: a locked split). `independent_shards`
     (default: workers > 1) picks the parallel mode's per-shard streams; asking for it with one
     worker measures that mode's scaling (benchmarks/generate.py). `executor` says where the parallel
     mode's shards run (plans_py/executors); the bit-exact mode is one stream, drawn in this process, so
@@ -189,17 +197,17 @@ def generate_dataset(
         raise ValueError(f"the bit-exact Karel stream (--workers 1) is drawn in one process and cannot run on "
                          f"{executor.kind}; give --workers N (N > 1) for the parallel mode, or leave out --executor")
     with exclusive_lock(out_dir, "dataset directory"):
-        return _generate(Path(out_dir), config, workers, progress, independent_shards, executor)
+        return _generate(Path(out_dir), config, workers, progress, independent_shards, executor, exclude)
 
 
 def _generate(
     out_dir: Path, config: KarelDatasetConfig, workers: int, progress: Callable[[int], None] | None,
-    independent_shards: bool, executor: ExecutorSpec = LOCAL,
+    independent_shards: bool, executor: ExecutorSpec = LOCAL, exclude: ExcludedPrograms | None = None,
 ) -> Path:
     data_path = out_dir / DATA_FILE
     info_path = out_dir / GENERATION_INFO
     partial = out_dir / PARTIAL_DIR
-    settings = _checkpoint_settings(config, independent_shards)
+    settings = _checkpoint_settings(config, independent_shards, exclude)
     if info_path.exists() and data_path.exists():
         done = json.loads(info_path.read_text())
         if done.get("settings") != settings:
@@ -213,8 +221,9 @@ def _generate(
         checkpoint = json.loads(checkpoint_path.read_text())
         if checkpoint["settings"] != settings:
             diffs = config_diffs(checkpoint["settings"]["config"], settings["config"])
-            if checkpoint["settings"]["mode"] != settings["mode"]:
-                diffs.append(f"mode: {checkpoint['settings']['mode']} -> {settings['mode']}")
+            for key in ("mode", "exclude"):
+                if checkpoint["settings"].get(key) != settings.get(key):
+                    diffs.append(f"{key}: {checkpoint['settings'].get(key)} -> {settings.get(key)}")
             raise partial_mismatch(out_dir, diffs)
     else:
         checkpoint = {"settings": settings, "shards": [], "programs": 0}
@@ -226,10 +235,10 @@ def _generate(
     remove_temporaries(partial)
     try:
         if not independent_shards:
-            _run_sequential(partial, config, checkpoint, progress)
+            _run_sequential(partial, config, checkpoint, progress, exclude)
         else:
-            _run_parallel(partial, config, checkpoint, workers, progress, executor)
-        _merge(out_dir, partial, config, checkpoint, settings)
+            _run_parallel(partial, config, checkpoint, workers, progress, executor, exclude)
+        _merge(out_dir, partial, config, checkpoint, settings, exclude)
     except BaseException:
         remove_temporaries(partial)  # of the shards the killed workers were writing
         raise
@@ -261,7 +270,8 @@ def _load_streams(partial: Path, seed: int) -> GeneratorStreams:
     return streams
 
 
-def _run_sequential(partial: Path, config: KarelDatasetConfig, checkpoint: dict, progress) -> None:
+def _run_sequential(partial: Path, config: KarelDatasetConfig, checkpoint: dict, progress,
+                    exclude: ExcludedPrograms | None = None) -> None:
     done = checkpoint["programs"]
     if done >= config.num_total:
         return
@@ -272,6 +282,8 @@ def _run_sequential(partial: Path, config: KarelDatasetConfig, checkpoint: dict,
             codes.update(read_shard_summary(partial / name).codes)
     else:
         streams, codes = GeneratorStreams.from_seed(config.seed), set()
+    if exclude is not None:
+        codes.update(exclude.codes)  # drawn again, an excluded string is skipped as a repeat is
     if progress:
         progress(done)
     # Shards are written by a second process while this one goes on generating; a shard's checkpoint
@@ -311,7 +323,7 @@ def _run_sequential(partial: Path, config: KarelDatasetConfig, checkpoint: dict,
 
 
 def _run_parallel(partial: Path, config: KarelDatasetConfig, checkpoint: dict, workers: int, progress,
-                  executor: ExecutorSpec = LOCAL) -> None:
+                  executor: ExecutorSpec = LOCAL, exclude: ExcludedPrograms | None = None) -> None:
     """Run shards on `workers` workers; record finished shards in shard order (so that the merge, and
     hence the dataset, does not depend on timing, on the executor or on the number of workers) until
     they hold enough programs. Candidates are distinct across shards, so no shard's work is thrown away
@@ -322,7 +334,7 @@ def _run_parallel(partial: Path, config: KarelDatasetConfig, checkpoint: dict, w
     if programs >= config.num_total:
         return
     first = len(checkpoint["shards"])  # finished shards are always 0 .. n - 1
-    blocks = _candidate_blocks(config)
+    blocks = _candidate_blocks(config, exclude)
     for _ in range(first):
         next(blocks)
     jobs = ((config, shard, block, partial / f"shard_{shard:05d}.h5") for shard, block in enumerate(blocks, first))
@@ -345,7 +357,8 @@ def _run_parallel(partial: Path, config: KarelDatasetConfig, checkpoint: dict, w
                 break
 
 
-def _merge(out_dir: Path, partial: Path, config: KarelDatasetConfig, checkpoint: dict, settings: dict) -> None:
+def _merge(out_dir: Path, partial: Path, config: KarelDatasetConfig, checkpoint: dict, settings: dict,
+           exclude: ExcludedPrograms | None = None) -> None:
     """Copy the shards' groups into data.hdf5 under their demo2program ids, in order."""
 
     def candidates() -> Iterator[Candidate]:
@@ -360,7 +373,8 @@ def _merge(out_dir: Path, partial: Path, config: KarelDatasetConfig, checkpoint:
                        lambda longest_demo, longest_program: data_info(config, longest_demo, longest_program),
                        needed_bytes=needed)
     write_generation_info(
-        out_dir, provenance("plans generate karel", settings=settings, seed=config.seed, num_programs=len(ids)),
+        out_dir, provenance("plans generate karel", settings=settings, seed=config.seed, num_programs=len(ids),
+                            **({"exclude": exclude.record()} if exclude else {})),
     )
 
 

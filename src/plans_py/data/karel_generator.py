@@ -19,7 +19,7 @@ budget) and has between `min_demo_length` and `max_demo_length` states.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterator
+from collections.abc import Collection, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -156,10 +156,11 @@ def generate(
             break
 
 
-def candidate_programs(config: KarelDatasetConfig, stream: WordStream) -> Iterator[str]:
-    """Distinct program strings within the length limit, as the program stream gives them (parallel mode:
-    each is tried once, by whichever shard it is handed to)."""
-    drawn: set[str] = set()
+def candidate_programs(config: KarelDatasetConfig, stream: WordStream,
+                       excluded: Collection[str] = ()) -> Iterator[str]:
+    """Distinct program strings within the length limit and not in `excluded`, as the program stream gives
+    them (parallel mode: each is tried once, by whichever shard it is handed to)."""
+    drawn: set[str] = set(excluded)
     while True:
         tokens = sample_program_tokens(stream, config.max_program_stmt_depth, config.max_program_nesting_depth)
         code = " ".join(tokens)

@@ -35,6 +35,7 @@ import h5py
 import numpy as np
 
 from plans_py.data.defaults import VizdoomDatasetConfig
+from plans_py.data.exclusion import ExcludedPrograms
 from plans_py.data.shards import (
     COMPRESSION,
     PARTIAL_DIR,
@@ -169,13 +170,16 @@ def shard_name(shard: int) -> str:
 # -- the whole job -------------------------------------------------------------------------------------
 
 
-def _settings(config: VizdoomDatasetConfig) -> dict:
+def _settings(config: VizdoomDatasetConfig, exclude: ExcludedPrograms | None = None) -> dict:
     # The split sizes only decide where id.txt blocks end, not what a shard holds, so a run may be
     # resumed (or extended) with other sizes; everything else must match.
     values = asdict(config)
     for key in ("num_train", "num_test", "num_val"):
         values.pop(key)
-    return {"config": values, "shard_size": SHARD_SIZE, "format": 1}
+    settings = {"config": values, "shard_size": SHARD_SIZE, "format": 1}
+    if exclude is not None:  # only where used, so that datasets made before it keep their settings
+        settings["exclude"] = exclude.settings()
+    return settings
 
 
 def generate_dataset(
@@ -184,23 +188,26 @@ def generate_dataset(
     workers: int = 1,
     progress: Callable[[int], None] | None = None,
     executor: ExecutorSpec = LOCAL,
+    exclude: ExcludedPrograms | None = None,
 ) -> Path:
     """Generate (or finish generating) a dataset into `out_dir`; returns the data file path.
 
     `progress(n)` is called with the number of programs generated so far. `executor` says where the
-    `workers` shard makers run (plans_py/executors): the dataset is the same for any. The whole run holds
-    the lock of `out_dir` (plans_py/locks.py): a second writer fails at once, naming the process holding it.
+    `workers` shard makers run (plans_py/executors): the dataset is the same for any. Programs whose
+    string is in `exclude` (data/exclusion.py: a locked split) are dropped at the merge, as repeats are,
+    so that the shards stay a function of (seed, shard). The whole run holds the lock of `out_dir`
+    (plans_py/locks.py): a second writer fails at once, naming the process holding it.
     """
     with exclusive_lock(out_dir, "dataset directory"):
-        return _generate(Path(out_dir), config, workers, progress, executor)
+        return _generate(Path(out_dir), config, workers, progress, executor, exclude)
 
 
 def _generate(
     out_dir: Path, config: VizdoomDatasetConfig, workers: int, progress: Callable[[int], None] | None,
-    executor: ExecutorSpec = LOCAL,
+    executor: ExecutorSpec = LOCAL, exclude: ExcludedPrograms | None = None,
 ) -> Path:
     data_path = out_dir / DATA_FILE
-    settings = _settings(config)
+    settings = _settings(config, exclude)
     if (out_dir / GENERATION_INFO).exists() and data_path.exists():
         done = json.loads((out_dir / GENERATION_INFO).read_text())
         if done.get("settings") != settings or done.get("num_programs") != config.num_total:
@@ -214,13 +221,16 @@ def _generate(
     if settings_path.exists():
         before = json.loads(settings_path.read_text())
         if before != settings:
-            raise partial_mismatch(out_dir, config_diffs(before["config"], settings["config"]) or ["shard format"])
+            diffs = config_diffs(before["config"], settings["config"])
+            if before.get("exclude") != settings.get("exclude"):
+                diffs.append(f"exclude: {before.get('exclude')} -> {settings.get('exclude')}")
+            raise partial_mismatch(out_dir, diffs or ["shard format"])
     else:
         write_json_atomic(settings_path, settings)
     remove_temporaries(partial)  # of a run whose workers were killed while writing
     try:
-        _run_shards(partial, config, workers, progress, executor)
-        _merge(out_dir, partial, config, settings)
+        _run_shards(partial, config, workers, progress, executor, exclude)
+        _merge(out_dir, partial, config, settings, exclude)
     except BaseException:
         remove_temporaries(partial)
         raise
@@ -228,15 +238,17 @@ def _generate(
     return data_path
 
 
-def _unique_programs(partial: Path, shards: int) -> int:
+def _unique_programs(partial: Path, shards: int, exclude: ExcludedPrograms | None = None) -> int:
+    """Programs the merge will keep from the first `shards` shards: distinct, and not excluded."""
     keys: set[str] = set()
     for shard in range(shards):
-        keys.update(m["key"] for m in read_shard_meta(partial / shard_name(shard)))
+        keys.update(m["key"] for m in read_shard_meta(partial / shard_name(shard))
+                    if exclude is None or m["code"] not in exclude)
     return len(keys)
 
 
 def _run_shards(partial: Path, config: VizdoomDatasetConfig, workers: int, progress,
-                executor: ExecutorSpec = LOCAL) -> None:
+                executor: ExecutorSpec = LOCAL, exclude: ExcludedPrograms | None = None) -> None:
     needed = -(-config.num_total // SHARD_SIZE)
     have = 0
     while True:
@@ -246,7 +258,7 @@ def _run_shards(partial: Path, config: VizdoomDatasetConfig, workers: int, progr
             progress(min(done, config.num_total))
         if missing:
             _make_shards(partial, config, missing, workers, progress, done, executor)
-        have = _unique_programs(partial, needed)
+        have = _unique_programs(partial, needed, exclude)
         if have >= config.num_total:
             return
         needed += -(-(config.num_total - have) // SHARD_SIZE)  # replace dropped duplicates
@@ -288,7 +300,8 @@ def data_info(config: VizdoomDatasetConfig, max_demo: int, max_program: int, max
     }
 
 
-def _merge(out_dir: Path, partial: Path, config: VizdoomDatasetConfig, settings: dict) -> None:
+def _merge(out_dir: Path, partial: Path, config: VizdoomDatasetConfig, settings: dict,
+           exclude: ExcludedPrograms | None = None) -> None:
     """Copy the shards' groups into data.hdf5 under their demo2program ids, in shard order."""
     stats = _Stats(config)
     longest_pos = 0
@@ -300,6 +313,9 @@ def _merge(out_dir: Path, partial: Path, config: VizdoomDatasetConfig, settings:
             meta = read_shard_meta(path)
             with h5py.File(path, "r") as source:
                 for position, facts in enumerate(meta):
+                    if exclude is not None and facts["code"] in exclude:
+                        stats.excluded += 1
+                        continue
                     group = source[str(position)]
                     lengths = np.concatenate([group["s_h_len"][()], group["test_s_h_len"][()]])
                     yield Candidate(group, facts["key"], facts["code"], int(lengths.max()), facts)
@@ -323,7 +339,8 @@ def _merge(out_dir: Path, partial: Path, config: VizdoomDatasetConfig, settings:
     write_generation_info(
         out_dir,
         provenance(f"plans generate {'vizdoom' if config.variant == 'main' else 'vizdoom-ifelse'}",
-                   settings=settings, seed=config.seed, num_programs=len(ids)),
+                   settings=settings, seed=config.seed, num_programs=len(ids),
+                   **({"exclude": exclude.record()} if exclude else {})),
     )
 
 
@@ -340,6 +357,7 @@ class _Stats:
     def __init__(self, config: VizdoomDatasetConfig) -> None:
         self.config = config
         self.duplicates = 0
+        self.excluded = 0  # programs dropped because their string is excluded (data/exclusion.py)
         self.tokens: Counter = Counter()
         self.top_level: Counter = Counter()
         self.statements: Counter = Counter()
@@ -413,6 +431,7 @@ class _Stats:
             "distinct_programs": {split: len(codes) for split, codes in self.codes_by_split.items()},
             "test_programs_whose_string_is_in_train": self.test_codes_in_train,
             "dropped_duplicate_program_and_worlds": self.duplicates,
+            "dropped_excluded_program_strings": self.excluded,
         }
 
 

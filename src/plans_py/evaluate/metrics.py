@@ -15,7 +15,9 @@ form and accuracies):
 Every accuracy divides by the number of programs in the solutions file, failures included. Each
 program is also marked `in_train` when its ground truth's token string is a program of the train split
 too (ViZDoom's grammar repeats short programs across splits), and the summary's `overlap` gives the
-accuracies of those programs and of the novel ones apart.
+accuracies of those programs and of the novel ones apart. A locked test split is a dataset of its own
+(docs/evaluation.md, "Protocol"): its train split is then the one of the dataset the network and the
+prior were made from (`trained_on`). Where no train split is known, `in_train` stays None.
 """
 
 from __future__ import annotations
@@ -151,10 +153,17 @@ def evaluate_solutions(
     split: str,
     semantic: SemanticOptions = SemanticOptions(),
     progress: Callable[[int], None] | None = None,
+    trained_on: Dataset | None = None,
 ) -> list[ProgramResult]:
-    """Evaluate every solution against `split`; an id that is not in the split is an error."""
+    """Evaluate every solution against `split`; an id that is not in the split is an error. `in_train`
+    is judged against the train split of `trained_on` (default: `dataset` itself, unless `split` is its
+    train split)."""
     check_ids(dataset, solutions, split)
-    trained = train_programs(dataset) if split != "train" else None
+    if trained_on is not None and trained_on.env != dataset.env:
+        raise DatasetError(f"{trained_on.directory}: a {trained_on.env} dataset, but {dataset.directory} is "
+                           f"{dataset.env}: the train split to compare with must be of the same environment")
+    reference = trained_on if trained_on is not None else (dataset if split != "train" else None)
+    trained = train_programs(reference) if reference is not None and reference.split("train") else None
     results = []
     for done, solution in enumerate(solutions.solutions, start=1):
         try:

@@ -5,6 +5,8 @@
     timing.json                      wall time per stage, and figures derived from it (reproduce/timing.py)
     log.txt                          every run's stage commands, output, times, exit codes (reproduce/runlog.py)
     dataset/                         plans generate
+    locked/                          plans generate         (only with [locked]: the test split the specs are
+                                                             read from, none of dataset/'s excluded programs)
     prior.json                       plans prior            (only when a [solve] variant chooses by prior)
     models/seed_S/                   plans train            (one per seed)
     specs/NAME.h5                    plans infer            (NAME: oracle_kK, seed_S_kK, seed_S_stepN_kK,
@@ -63,6 +65,14 @@ class RunLayout:
     @property
     def dataset_done(self) -> Path:
         return self.dataset / GENERATION_DONE
+
+    @property
+    def locked_dataset(self) -> Path:
+        return self.root / "locked"
+
+    @property
+    def locked_done(self) -> Path:
+        return self.locked_dataset / GENERATION_DONE
 
     @property
     def prior(self) -> Path:

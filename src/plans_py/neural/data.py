@@ -11,7 +11,7 @@ from the file (`LazyFrames`).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -146,14 +146,21 @@ def dataset_shapes(dataset: Dataset) -> Shapes:
 
 def load_split(
     dataset_dir: str | Path, split: str, k: int | None = None, limit: int | None = None,
-    progress: Callable[[int, int], None] | None = None, lazy: bool | None = None,
+    progress: Callable[[int, int], None] | None = None, lazy: bool | None = None, max_len: int | None = None,
 ) -> SplitArrays:
     """Read `split` (its first `limit` programs, all if None) with k seen demos each (all if None).
 
     `lazy` (default: only when the frames would take more than `frames_limit()` bytes) leaves the
-    frames in the file, to be read per batch."""
+    frames in the file, to be read per batch. `max_len` pads every demonstration to that many states
+    instead of the dataset's longest: a network reads a dataset whose demonstrations are no longer than
+    those it was trained on (a small locked test split has shorter ones), whatever their longest."""
     with Dataset(dataset_dir) as dataset:
         shapes = dataset_shapes(dataset)
+        if max_len is not None:
+            if shapes.max_len > max_len:
+                raise DatasetError(f"{dataset.path}: data_info/max_demo_length is {shapes.max_len}: demonstrations "
+                                   f"longer than the {max_len} states the network was trained on")
+            shapes = replace(shapes, max_len=max_len)
         ids = dataset.split(split)[:limit] if limit is not None else dataset.split(split)
         if not ids:
             raise DatasetError(f"{dataset.path}: split {split!r} is empty")

@@ -76,7 +76,8 @@ def infer_specs(
     checkpoint_file = Path(run_dir) / CHECKPOINT if step is None else kept_path(run_dir, step)
     if k is None:
         k = int(state["config"]["k"])
-    data = load_split(dataset_dir, split, k=k)
+    trained = Shapes.from_dict(state["shapes"])
+    data = load_split(dataset_dir, split, k=k, max_len=trained.max_len)
     check_compatible(checkpoint_file, state, data.shapes)
     arch = state["arch"]
     check_tta(tta, data.shapes.env, arch)
@@ -87,7 +88,8 @@ def infer_specs(
     temperatures = None
     if calibrate:
         with autocast(torch_device):
-            temperatures = fit_temperatures(model, load_split(dataset_dir, "val", k=k), torch_device, tta)
+            temperatures = fit_temperatures(model, load_split(dataset_dir, "val", k=k, max_len=trained.max_len),
+                                            torch_device, tta)
     calibrated = {} if temperatures is None else {"temperatures": temperatures.to_dict()}
     meta = provenance("plans infer", dataset=str(dataset_dir), run=str(run_dir), split=split, k=k,
                       checkpoint_step=int(state["step"]), arch=arch, tta=tta, **calibrated)

@@ -55,6 +55,18 @@ ConfigError = ConfigValueError
 
 
 @dataclass(frozen=True)
+class LockedSplit:
+    """[locked]: a test split of its own (docs/evaluation.md, "Protocol"), generated from `seed` into
+    RUN_DIR/locked with none of the program strings of `exclude` (splits of RUN_DIR/dataset). The
+    network, the prior and the in-train marks still come from RUN_DIR/dataset; every specs file is read
+    from the locked split, once, with settings frozen before it was made."""
+
+    seed: int
+    num_test: int
+    exclude: tuple[str, ...] = ("train", "test", "val")
+
+
+@dataclass(frozen=True)
 class ExperimentConfig:
     path: Path
     name: str
@@ -83,6 +95,7 @@ class ExperimentConfig:
     # of any stage's settings: the outputs are the same for every executor.
     executor: ExecutorSpec = LOCAL
     nproc_per_node: int = 1  # [train] nproc_per_node: training processes under torchrun (1: no torchrun)
+    locked: LockedSplit | None = None  # [locked]: test on a locked split of its own, not on [dataset]'s
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
@@ -105,6 +118,7 @@ _TABLES = {
     "solve": ("filters", "backend", "profile", "variants", "timeout", "workers"),
     "prior": ("kind",),
     "executor": ("kind", "address", "cpus_per_task"),
+    "locked": ("seed", "num_test", "exclude"),
 }
 SPLITS = ("train", "test", "val")
 
@@ -180,6 +194,7 @@ def load_config(path: str | Path) -> ExperimentConfig:
     if calibrate and seeds and (train_values.get("arch") or "plans") not in ("aligned", "paired"):
         raise ConfigError(f"{infer.where('calibrate')}: temperatures are fitted for a frame-aligned network "
                           f"(aligned or paired), not [train] arch {train_values.get('arch') or 'plans'!r}")
+    locked = _locked(tables["locked"], infer, calibrate)
     executor = tables["executor"]
     try:
         executor_spec = ExecutorSpec(expect_choice(executor, "kind", EXECUTORS, "local"),
@@ -211,8 +226,27 @@ def load_config(path: str | Path) -> ExperimentConfig:
         device=expect_device(experiment, "device", "cpu"),
         executor=executor_spec,
         nproc_per_node=expect_int(tables["train"], "nproc_per_node", 1, minimum=1),
+        locked=locked,
         raw=raw,
     )
+
+
+def _locked(table: Table, infer: Table, calibrate: bool) -> LockedSplit | None:
+    """The [locked] table, or None when the config has none."""
+    if not table.values:
+        return None
+    for key in ("seed", "num_test"):
+        if key not in table.values:
+            raise ConfigError(f"{table.where(key)}: missing; a locked split needs its own seed and size")
+    if expect_choice(infer, "split", SPLITS, "test") != "test":
+        raise ConfigError(f"{infer.where('split')}: expected 'test' (or nothing) with [locked]: the locked "
+                          "dataset holds a test split only")
+    if calibrate:
+        raise ConfigError(f"{infer.where('calibrate')}: temperatures are fitted on the val split, which a "
+                          "[locked] dataset does not have")
+    exclude = expect_choice_list(table, "exclude", SPLITS, list(SPLITS))
+    return LockedSplit(expect_int(table, "seed", None, minimum=0), expect_int(table, "num_test", None, minimum=1),
+                       tuple(name for name in SPLITS if name in exclude))
 
 
 def _variants(path: Path, solve: Table) -> tuple[tuple[str, str], ...]:

@@ -55,7 +55,8 @@ def estimate_dataset_bytes(config: ExperimentConfig) -> int:
     else:
         mean, state_bytes, fraction = VIZDOOM_MEAN_STATES, FRAME_SIZE * FRAME_SIZE * 3, VIZDOOM_STORED_FRACTION
     states = min(max(mean, dataset.min_demo_length), dataset.max_demo_length)
-    return int(dataset.num_total * demos * states * state_bytes * fraction)
+    programs = dataset.num_total + (config.locked.num_test if config.locked is not None else 0)  # [locked] too
+    return int(programs * demos * states * state_bytes * fraction)
 
 
 def peak_dataset_bytes(config: ExperimentConfig) -> int:

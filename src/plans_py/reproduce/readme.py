@@ -215,6 +215,9 @@ def _scale(run: Path) -> str:
     config = tomllib.loads((run / "config.toml").read_text())
     dataset = config.get("dataset", {})
     network = f"`{config['train']['arch']}`" if config.get("experiment", {}).get("seeds") else "no network"
+    locked = config.get("locked")
+    if locked:  # the test split is the locked one (reproduce/config.py LockedSplit)
+        return f"{dataset.get('num_train', 0):,} train, {network}, {locked.get('num_test', 0):,} locked test"
     return f"{dataset.get('num_train', 0):,} train, {network}, {dataset.get('num_test', 0):,} test"
 
 

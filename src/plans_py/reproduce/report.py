@@ -501,6 +501,11 @@ def write_report(config: ExperimentConfig, run_dir: Path, timing: dict[str, Any]
              "Program (semantic) counts execution-correct programs that are semantically equivalent to the ground "
              "truth (docs/evaluation.md). Each row names the files its numbers come from (relative to the run "
              "directory); paper rows name the table they come from.", ""]
+    if config.locked is not None:
+        lines += [f"Test split: **locked** (`locked/`, {config.locked.num_test:,} programs from seed "
+                  f"{config.locked.seed}, none of whose program strings is in the {'/'.join(config.locked.exclude)} "
+                  "split(s) of `dataset/`); the network, the prior and the in-train marks come from `dataset/`. "
+                  "A locked split is evaluated once per frozen config (docs/evaluation.md, \"Protocol\").", ""]
     for k in config.infer_k:
         lines += [f"## Accuracy (%), k = {k}", "", *_accuracy_table(config, cells, k), ""]
     lines += quality_section(config, quality)

@@ -168,6 +168,16 @@ def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -
     generated = {"[experiment] env": config.env, **_table(config, "dataset")}
     out.append(Stage("generate", dataset, plans_command(*generate), layout.dataset_done.exists,
                      generated))
+    # The specs are read from, and evaluated on, the locked split where the config has one; the network,
+    # the prior and the in-train marks still come from `dataset`.
+    tested, tested_with = dataset, generated
+    if config.locked is not None:
+        tested, tested_with = layout.locked_dataset, {**generated, **_table(config, "locked")}
+        locked = [*generate[:2], str(tested), "--config", str(layout.config), "--num-train", "0", "--num-val", "0",
+                  "--num-test", str(config.locked.num_test), "--seed", str(config.locked.seed),
+                  "--exclude-programs", str(dataset), "--exclude-splits", ",".join(config.locked.exclude),
+                  *generate[5:]]
+        out.append(Stage("generate locked", tested, plans_command(*locked), layout.locked_done.exists, tested_with))
     prior: dict[str, object] = {}
     if any(choose in NEEDS_PRIOR for _, choose in config.variants):
         kind = [] if config.prior_kind is None else ["--kind", config.prior_kind]
@@ -197,16 +207,16 @@ def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -
         common = ["--split", config.infer_split, "--k", str(k)]
         if config.oracle:
             specs = layout.specs(f"oracle_k{k}")
-            inferred[f"oracle_k{k}"] = {**generated, "[infer] split": config.infer_split, "k": k}
+            inferred[f"oracle_k{k}"] = {**tested_with, "[infer] split": config.infer_split, "k": k}
             out.append(Stage(f"infer oracle k={k}", specs,
-                             plans_command("infer", str(dataset), "--oracle", *common, "--out", str(specs)),
+                             plans_command("infer", str(tested), "--oracle", *common, "--out", str(specs)),
                              specs.exists, inferred[f"oracle_k{k}"]))
         for seed in config.seeds:
             specs = layout.specs(f"seed_{seed}_k{k}")
             model = layout.model(seed)
-            command = ["infer", str(dataset), str(model), *common, "--batch-size", str(config.infer_batch_size),
+            command = ["infer", str(tested), str(model), *common, "--batch-size", str(config.infer_batch_size),
                        "--device", config.device, *tta, "--out", str(specs)]
-            inferred[f"seed_{seed}_k{k}"] = {**trained[seed], "[infer] split": config.infer_split,
+            inferred[f"seed_{seed}_k{k}"] = {**trained[seed], **tested_with, "[infer] split": config.infer_split,
                                              "[infer] batch_size": config.infer_batch_size, "k": k, **tta_setting}
             out.append(Stage(f"infer seed {seed} k={k}", specs, plans_command(*command), specs.exists,
                              inferred[f"seed_{seed}_k{k}"]))
@@ -217,10 +227,10 @@ def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -
             if name == f"seed_{seed}_k{config.quality_k}":
                 continue  # the last checkpoint: the main run's specs
             specs = layout.specs(name)
-            command = ["infer", str(dataset), str(layout.model(seed)), "--step", str(step), *common,
+            command = ["infer", str(tested), str(layout.model(seed)), "--step", str(step), *common,
                        "--batch-size", str(config.infer_batch_size), "--device", config.device, *tta,
                        "--out", str(specs)]
-            inferred[name] = {**trained[seed], "[infer] split": config.infer_split,
+            inferred[name] = {**trained[seed], **tested_with, "[infer] split": config.infer_split,
                               "[infer] batch_size": config.infer_batch_size, "k": config.quality_k, "step": step,
                               **tta_setting}
             out.append(Stage(f"infer seed {seed} step {step}", specs, plans_command(*command), specs.exists,
@@ -228,8 +238,8 @@ def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -
     for p in config.noise:
         name = f"oracle_noise{p:g}_k{config.quality_k}"
         specs = layout.specs(name)
-        command = ["infer", str(dataset), "--oracle", "--noise", str(p), "--seed", "0", *common, "--out", str(specs)]
-        inferred[name] = {**generated, "[infer] split": config.infer_split, "k": config.quality_k, "noise": p}
+        command = ["infer", str(tested), "--oracle", "--noise", str(p), "--seed", "0", *common, "--out", str(specs)]
+        inferred[name] = {**tested_with, "[infer] split": config.infer_split, "k": config.quality_k, "noise": p}
         out.append(Stage(f"infer oracle noise {p:g}", specs, plans_command(*command), specs.exists, inferred[name]))
     # "auto" leaves the choice to `plans solve`: Rosette where installed, else Z3 (printed and recorded).
     backend = [] if config.backend == "auto" else ["--backend", config.backend]
@@ -251,7 +261,9 @@ def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -
         out.append(Stage(f"solve {run.name}", solutions, plans_command(*command),
                          lambda s=solutions: _solutions_complete(s), solved))
         results = layout.results(run.name)
-        command = ["evaluate", str(dataset), str(solutions), "--split", config.infer_split, "--out", str(results)]
+        command = ["evaluate", str(tested), str(solutions), "--split", config.infer_split, "--out", str(results)]
+        if config.locked is not None:
+            command += ["--train-from", str(dataset)]
         out.append(Stage(f"evaluate {run.name}", results, plans_command(*command), results.exists, solved))
     return out
 
