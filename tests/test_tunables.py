@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import inspect
 import sys
-import tomllib
 from pathlib import Path
 
 import pytest
 
 from plans_py import tunables
+from plans_py.config_files import read_config_file
 from plans_py.dsl import rewrites
 from plans_py.neural import model
 from plans_py.synth import filtering, likelihood, prior, sketches
@@ -137,7 +137,7 @@ def _config_settings() -> dict[str, dict[str, object]]:
     """config stem -> {"TABLE.KEY": value} of every configs/*.toml."""
     out = {}
     for path in sorted(CONFIGS.glob("*.toml")):
-        config = tomllib.loads(path.read_text(encoding="utf-8"))
+        config = read_config_file(path)  # with its `extends` chain expanded
         out[path.stem] = {f"{name}.{key}": v for name, section in config.items() for key, v in section.items()}
     return out
 

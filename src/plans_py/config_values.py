@@ -10,11 +10,12 @@ an integer or a number is expected.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from plans_py.config_files import ConfigFileError, read_config_file
 
 _MISSING: Any = object()
 
@@ -36,15 +37,11 @@ class Table:
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    path = Path(path)
+    """The config at `path`, its `extends` chain expanded (plans_py.config_files)."""
     try:
-        return tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigValueError(f"{path}: no such config file") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise ConfigValueError(f"{path}: cannot read the config ({error})") from None
-    except tomllib.TOMLDecodeError as error:
-        raise ConfigValueError(f"{path}: not valid TOML ({error})") from None
+        return read_config_file(path)
+    except ConfigFileError as error:
+        raise ConfigValueError(str(error)) from None
 
 
 def table_of(path: str | Path, raw: Mapping[str, Any], name: str, allowed: Collection[str] | None) -> Table:

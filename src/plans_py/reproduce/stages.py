@@ -15,6 +15,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from plans_py.config_files import copy_text
 from plans_py.files import write_json_atomic, write_text_atomic
 from plans_py.formats.run_layout import RunLayout
 from plans_py.formats.solutions import meta_path
@@ -324,7 +325,7 @@ def check_run_dir(config: ExperimentConfig, run_dir: Path, stage_list: list[Stag
     stored = read_settings(recorded, hint="; use a new --out directory")
     if stored is None:
         # A RUN_DIR from before per-stage records (or one never run): only the identical config is known safe.
-        if copy.exists() and copy.read_text() != config.path.read_text():
+        if copy.exists() and copy.read_text() != copy_text(config.path):
             raise ConfigError(
                 f"{run_dir} was made with another config ({copy} differs from {config.path}) and has no "
                 f"{recorded.name} to tell which stages it concerns; use a new --out directory, or delete the old one"
@@ -352,7 +353,7 @@ def prepare_run_dir(config: ExperimentConfig, run_dir: Path, stage_list: list[St
     # Stages no longer in the config (a seed or k removed) keep their record, in case they come back.
     stored.update({stage.name: dict(stage.settings) for stage in stage_list})
     write_json_atomic(recorded, {"stages": stored})
-    write_text_atomic(layout.config, config.path.read_text())
+    write_text_atomic(layout.config, copy_text(config.path))  # expanded where it extends another config
 
 
 def with_flags(command: tuple[str, ...], flags: tuple[str, ...]) -> tuple[str, ...]:
