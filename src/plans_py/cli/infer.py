@@ -9,6 +9,28 @@ import click
 from plans_py.cli.common import check_device_option
 
 
+def _network(checkpoint: str) -> Path:
+    """--checkpoint: a run directory where one exists at that path, else a shipped network's."""
+    if Path(checkpoint).is_dir():
+        return Path(checkpoint)
+    from plans_py.neural.shipped import resolve_network
+
+    return resolve_network(checkpoint)
+
+
+def _list_networks(context: click.Context, _option, value: bool) -> None:
+    if not value or context.resilient_parsing:
+        return
+    from plans_py.neural.shipped import networks_dir, shipped_networks
+
+    networks = shipped_networks()
+    for network in networks.values():
+        click.echo(network.line())
+    if not networks:
+        click.echo(f"no shipped networks in {networks_dir()}")
+    context.exit()
+
+
 @click.command()
 @click.argument("dataset_dir", type=click.Path(file_okay=False, path_type=Path))
 @click.argument("run_dir", type=click.Path(file_okay=False, path_type=Path), required=False)
@@ -28,23 +50,35 @@ from plans_py.cli.common import check_device_option
 @click.option("--tta", type=click.Choice(("none", "mirror")), default="none", show_default=True,
               help="Network only: 'mirror' also reads every ViZDoom demonstration mirrored left-right and "
                    "decodes the average of the two readings (aligned and paired networks; twice the time).")
+@click.option("--checkpoint", "checkpoint", metavar="NAME|RUN_DIR",
+              help="The network: a shipped one by name (see --list-checkpoints) or a run directory; the same "
+                   "as giving RUN_DIR.")
+@click.option("--list-checkpoints", is_flag=True, is_eager=True, expose_value=False, callback=_list_networks,
+              help="List the shipped networks, with the data they were trained on and their specs' quality, "
+                   "and exit.")
 @click.option("--calibrate", is_flag=True,
               help="Network only: fit one temperature for the actions and one for the perceptions on the val "
                    "split (aligned and paired networks) and divide the logits by them: same tokens, confidences "
                    "closer to the accuracy.")
 def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, split: str, k: int | None,
           batch_size: int, device: str, noise: float, seed: int, step: int | None, tta: str,
-          calibrate: bool) -> None:
+          checkpoint: str | None, calibrate: bool) -> None:
     """Write OUT (specs.h5): per program and seen demonstration, the inferred actions and perceptions
     with a confidence per token.
 
     \b
       plans infer DATASET_DIR RUN_DIR --out specs.h5      the trained network in RUN_DIR
+      plans infer DATASET_DIR --checkpoint karel-full --out specs.h5   a shipped network
       plans infer DATASET_DIR --oracle --out specs.h5     ground truth (every token exact, confidence 1)
       plans infer DATASET_DIR --oracle --noise 0.02 --seed 1 --out noisy.h5
     """
+    if checkpoint is not None:
+        if run_dir is not None:
+            raise click.UsageError("give the network as RUN_DIR or as --checkpoint, not both")
+        run_dir = _network(checkpoint)
     if oracle == (run_dir is not None):
-        raise click.UsageError("give either RUN_DIR (a trained network) or --oracle, not both or neither")
+        raise click.UsageError("give either a trained network (RUN_DIR or --checkpoint) or --oracle, not both "
+                               "or neither")
     if not oracle and noise:
         raise click.UsageError("--noise is for --oracle specs only")
     if oracle and tta != "none":
