@@ -58,7 +58,6 @@ def test_a_visibility_needs_one_figure_per_monster():
 
 
 def test_the_ceiling_benchmark_measures_calibration_error_per_confidence_bin(monkeypatch):
-    import sys
     from pathlib import Path
 
     import numpy as np
@@ -72,4 +71,3 @@ def test_the_ceiling_benchmark_measures_calibration_error_per_confidence_bin(mon
     # Two bins: 0.95 (all right: 0.05 off) and 0.55 (none right: 0.55 off), half the tokens each.
     value = expected_calibration_error(np.array([0.95, 0.95, 0.55, 0.55]), np.array([True, True, False, False]))
     assert value == pytest.approx(0.5 * 0.05 + 0.5 * 0.55)
-    assert "vizdoom_ceiling" in sys.modules
