@@ -31,7 +31,7 @@ from _split import add_split_arguments, parse_args  # benchmarks/_split.py, besi
 from plans_py.formats.specs import Specs
 from plans_py.synth import sketches
 from plans_py.synth.filtering import FilterConfig
-from plans_py.synth.runner import run_solve
+from plans_py.synth.runner import SolveJob, run_solve
 
 PROFILE = "plans-py"
 INT_FIELDS = ("candidates", "extra_cost", "extra_candidates", "widest_candidates")
@@ -93,9 +93,9 @@ def main() -> None:
                 sketches.PROFILES[PROFILE] = dataclasses.replace(base, **fields)
                 start = time.perf_counter()
                 try:
-                    run_solve(specs, solutions, "z3", profile=PROFILE, filter_config=FilterConfig("none"),
+                    run_solve(SolveJob(specs, solutions, "z3", profile=PROFILE, filter=FilterConfig("none"),
                               workers=args.workers, timeout_s=args.timeout, ids=ids, choose=choose,
-                              prior_path=args.prior)
+                              prior=args.prior))
                 finally:
                     sketches.PROFILES[PROFILE] = base
                 wall = time.perf_counter() - start

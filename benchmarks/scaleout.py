@@ -30,7 +30,7 @@ from plans_py.data.defaults import KarelDatasetConfig, VizdoomDatasetConfig
 from plans_py.data.karel_dataset import generate_dataset as generate_karel
 from plans_py.executors import LOCAL, ExecutorSpec
 from plans_py.synth.oracle import oracle_specs
-from plans_py.synth.runner import run_solve
+from plans_py.synth.runner import SolveJob, run_solve
 
 RUNS = ((LOCAL, 1), (LOCAL, 2), (ExecutorSpec("ray"), 1), (ExecutorSpec("ray"), 2))
 
@@ -90,7 +90,7 @@ def solve_runs(programs: int) -> list[dict]:
     for executor, cpus in RUNS:
         out = folder / f"{executor.kind}-{cpus}.jsonl"
         start = time.perf_counter()
-        run_solve(specs, out, "z3", workers=cpus, timeout_s=60.0, executor=executor)
+        run_solve(SolveJob(specs, out, "z3", workers=cpus, timeout_s=60.0, executor=executor))
         seconds = time.perf_counter() - start
         rows.append({"executor": executor.kind, "cpus": cpus, "seconds": seconds,
                      "programs_per_s": programs / seconds})

@@ -20,7 +20,7 @@ import pytest
 
 from plans_py.formats.solutions import RESULT_KEYS
 from plans_py.synth.rosette_backend import rosette_available
-from plans_py.synth.runner import run_solve
+from plans_py.synth.runner import SolveJob, run_solve
 
 ANSWERS = Path(__file__).parent / "data" / "answers"
 USABLE, REASON = rosette_available()
@@ -45,7 +45,7 @@ def _solve(specs_path: Path, out: Path, backend: str, profile: str, choose: str,
 
     with Specs(specs_path) as specs:
         ids = sorted(specs.ids)[:programs]
-    run_solve(specs_path, out, backend, profile, choose=choose, ids=ids)
+    run_solve(SolveJob(specs_path, out, backend, profile, choose=choose, ids=ids))
     return _answers(out)
 
 

@@ -11,7 +11,7 @@ from plans_py.dsl import KAREL, parse
 from plans_py.dsl.semantics import consistent
 from plans_py.formats.solutions import CHOICE_KEYS, RESULT_KEYS
 from plans_py.synth.filtering import FilterConfig
-from plans_py.synth.runner import run_solve
+from plans_py.synth.runner import SolveJob, run_solve
 from plans_py.synth.search import SearchConfig, solve_program
 from plans_py.synth.sketches import PROFILES
 from plans_py.synth.z3_backend import Z3Backend
@@ -57,11 +57,11 @@ def test_every_candidate_fits_the_kept_demos(karel_oracle_k6):
 
 def test_choose_and_prior_need_a_profile_with_candidates(karel_oracle_k6, tmp_path):
     with pytest.raises(ValueError, match="plans-py"):
-        run_solve(karel_oracle_k6, tmp_path / "a.jsonl", "z3", "paper", choose="prior")
+        run_solve(SolveJob(karel_oracle_k6, tmp_path / "a.jsonl", "z3", "paper", choose="prior"))
     with pytest.raises(ValueError, match="--prior"):
-        run_solve(karel_oracle_k6, tmp_path / "b.jsonl", "z3", "plans-py", choose="prior")
+        run_solve(SolveJob(karel_oracle_k6, tmp_path / "b.jsonl", "z3", "plans-py", choose="prior"))
     with pytest.raises(ValueError, match="--choose vote needs --prior"):
-        run_solve(karel_oracle_k6, tmp_path / "c.jsonl", "z3", "plans-py", choose="vote")
+        run_solve(SolveJob(karel_oracle_k6, tmp_path / "c.jsonl", "z3", "plans-py", choose="vote"))
     assert not any((tmp_path / name).exists() for name in ("a.jsonl", "b.jsonl", "c.jsonl"))
 
 

@@ -101,7 +101,7 @@ def test_plans_solve_refuses_posterior_on_vizdoom_specs_before_solving(tmp_path,
     monkeypatch.setattr(runner, "Specs", FakeSpecs)
     monkeypatch.setattr(runner, "_prior", lambda choose, path, profile: (None, None))
     with pytest.raises(ValueError, match=f"{mode} models demo2program's karel generator only.*vizdoom specs"):
-        runner.run_solve(tmp_path / "specs.h5", tmp_path / "out.jsonl", "z3", "plans-py", choose=mode)
+        runner.run_solve(runner.SolveJob(tmp_path / "specs.h5", tmp_path / "out.jsonl", "z3", "plans-py", choose=mode))
     assert not (tmp_path / "out.jsonl").exists()
 
 

@@ -20,7 +20,7 @@ from plans_py.formats.specs import Specs, SpecsError
 from plans_py.guards import OutputError, check_output, check_run_dir, file_kind
 from plans_py.identity import dataset_identity
 from plans_py.synth.oracle import oracle_specs
-from plans_py.synth.runner import read_done, run_solve
+from plans_py.synth.runner import SolveJob, read_done, run_solve
 
 
 def invoke(*args):
@@ -163,12 +163,12 @@ def test_file_kinds_are_sniffed_from_content(dataset, specs, tmp_path):
 def test_solve_refuses_to_resume_from_other_specs(dataset, specs, tmp_path):
     out = tmp_path / "solutions.jsonl"
     first = Specs(specs).ids[:1]
-    run_solve(specs, out, "z3", ids=first, timeout_s=30)
+    run_solve(SolveJob(specs, out, "z3", ids=first, timeout_s=30))
     meta = Path(f"{out}.meta.json").read_text()
     assert json.loads(meta)["specs_sha256"]
     oracle_specs(dataset, specs, k=3, noise=0.3, seed=1)  # other specs under the same name
     with pytest.raises(ValueError, match="specs_sha256"):
-        run_solve(specs, out, "z3", ids=first, timeout_s=30)
+        run_solve(SolveJob(specs, out, "z3", ids=first, timeout_s=30))
     assert Path(f"{out}.meta.json").read_text() == meta  # not rewritten to claim the new specs
 
 
@@ -177,14 +177,14 @@ def test_solve_refuses_to_resume_with_a_solver_set_up_otherwise(specs, tmp_path)
     # before the preprocessing tactic) is not continued with other answers.
     out = tmp_path / "solutions.jsonl"
     ids = Specs(specs).ids[:2]
-    run_solve(specs, out, "z3", ids=ids[:1], timeout_s=30)
+    run_solve(SolveJob(specs, out, "z3", ids=ids[:1], timeout_s=30))
     meta_path = Path(f"{out}.meta.json")
     meta = json.loads(meta_path.read_text())
     meta["backend"]["z3_default_tactic"] = "(then smt)"
     meta_path.write_text(json.dumps(meta))
     with pytest.raises(ValueError, match="z3_default_tactic"):
-        run_solve(specs, out, "z3", ids=ids, timeout_s=30)
-    run_solve(specs, out, "z3", ids=ids[:1], timeout_s=30)  # nothing left to add: nothing is mixed
+        run_solve(SolveJob(specs, out, "z3", ids=ids, timeout_s=30))
+    run_solve(SolveJob(specs, out, "z3", ids=ids[:1], timeout_s=30))  # nothing left to add: nothing is mixed
     assert len(read_done(out)) == 1
 
 
@@ -270,7 +270,7 @@ def test_specs_refuse_an_action_id_out_of_range(specs):
 def test_specs_and_solve_record_the_dataset_identity(dataset, specs, tmp_path):
     assert Specs(specs).dataset_identity == dataset_identity(dataset)
     out = tmp_path / "solutions.jsonl"
-    run_solve(specs, out, "z3", ids=Specs(specs).ids[:1], timeout_s=30)
+    run_solve(SolveJob(specs, out, "z3", ids=Specs(specs).ids[:1], timeout_s=30))
     assert json.loads(Path(f"{out}.meta.json").read_text())["dataset_identity"] == dataset_identity(dataset)
 
 
@@ -288,7 +288,7 @@ def test_evaluate_refuses_solutions_solved_from_another_dataset(dataset, specs, 
     other_specs = tmp_path / "other.h5"
     oracle_specs(other, other_specs, k=3)
     out = tmp_path / "solutions.jsonl"
-    run_solve(other_specs, out, "z3", ids=[program_id], timeout_s=30)
+    run_solve(SolveJob(other_specs, out, "z3", ids=[program_id], timeout_s=30))
     refused(invoke("evaluate", dataset, out, "--out", tmp_path / "r.json", "--no-semantic"),
             "dataset_identity", "another dataset")
     assert invoke("evaluate", other, out, "--out", tmp_path / "r.json", "--no-semantic").exit_code == 0

@@ -255,7 +255,7 @@ def test_every_program_the_synthesizer_can_write_is_within_the_limits():
 def solved(karel_dataset, tmp_path_factory):
     """A 3/2/1 dataset, its oracle specs and their solutions (with the meta file of `plans solve`)."""
     from plans_py.synth.oracle import oracle_specs
-    from plans_py.synth.runner import run_solve
+    from plans_py.synth.runner import SolveJob, run_solve
 
     root = tmp_path_factory.mktemp("inputs")
     dataset = root / "ds"
@@ -263,7 +263,7 @@ def solved(karel_dataset, tmp_path_factory):
     specs = root / "specs.h5"
     oracle_specs(dataset, specs, k=3)
     solutions = root / "sol.jsonl"
-    run_solve(specs, solutions, "z3", timeout_s=30)
+    run_solve(SolveJob(specs, solutions, "z3", timeout_s=30))
     return dataset, specs, solutions
 
 

@@ -19,7 +19,7 @@ from plans_py.formats.specs import Specs
 from plans_py.locks import OutputLocked, exclusive_lock, lock_path
 from plans_py.synth.filtering import FilterConfig
 from plans_py.synth.oracle import oracle_specs
-from plans_py.synth.runner import run_solve, worker_count
+from plans_py.synth.runner import SolveJob, run_solve, worker_count
 from plans_py.synth.search import SearchConfig, solve_program
 from plans_py.synth.sketches import profile
 
@@ -66,7 +66,7 @@ def test_z3_answers_do_not_depend_on_the_number_of_workers(noisy_specs, tmp_path
     found = {}
     for workers in (1, 2):
         out = tmp_path / f"w{workers}.jsonl"
-        run_solve(noisy_specs, out, "z3", workers=workers, timeout_s=20.0, ids=ids)
+        run_solve(SolveJob(noisy_specs, out, "z3", workers=workers, timeout_s=20.0, ids=ids))
         found[workers] = {r["id"]: r["program"] for r in map(json.loads, out.read_text().splitlines())}
     assert found[1] == found[2] and len(found[1]) == len(ids)
 
@@ -315,7 +315,7 @@ def test_solve_starts_no_more_workers_than_programs(noisy_specs, tmp_path, monke
     monkeypatch.setattr(local, "ProcessPoolExecutor", Recording)
     with Specs(noisy_specs) as specs:
         ids = list(specs.ids)[:2]
-    run_solve(noisy_specs, tmp_path / "s.jsonl", "z3", workers=64, timeout_s=20.0, ids=ids)
+    run_solve(SolveJob(noisy_specs, tmp_path / "s.jsonl", "z3", workers=64, timeout_s=20.0, ids=ids))
     assert started == [2]
 
 

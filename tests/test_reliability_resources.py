@@ -111,7 +111,7 @@ def test_generate_vizdoom_starts_no_more_workers_than_cpus_or_shards(tmp_path, c
 def test_solve_starts_no_more_workers_than_cpus(tiny_dataset, tmp_path, cpus, pools, capsys):
     from plans_py.formats.specs import Specs
     from plans_py.synth.oracle import oracle_specs
-    from plans_py.synth.runner import run_solve
+    from plans_py.synth.runner import SolveJob, run_solve
 
     specs = tmp_path / "specs.h5"
     oracle_specs(tiny_dataset, specs, k=2)
@@ -119,7 +119,7 @@ def test_solve_starts_no_more_workers_than_cpus(tiny_dataset, tmp_path, cpus, po
         ids = list(opened.ids)[:5]
     cpus(2)
     with pytest.raises(PoolStarted):
-        run_solve(specs, tmp_path / "s.jsonl", "z3", workers=1000, timeout_s=20.0, ids=ids)
+        run_solve(SolveJob(specs, tmp_path / "s.jsonl", "z3", workers=1000, timeout_s=20.0, ids=ids))
     assert pools == [2]
     assert "capped at 2 (2 CPUs" in capsys.readouterr().err
 
@@ -435,18 +435,18 @@ def test_solutions_on_a_full_disk_stop_solve_with_whole_lines_only(tiny_dataset,
     from plans_py import files
     from plans_py.formats.specs import Specs
     from plans_py.synth.oracle import oracle_specs
-    from plans_py.synth.runner import run_solve
+    from plans_py.synth.runner import SolveJob, run_solve
 
     specs = tmp_path / "specs.h5"
     oracle_specs(tiny_dataset, specs, k=2)
     with Specs(specs) as opened:
         ids = list(opened.ids)[:3]
     out = tmp_path / "s.jsonl"
-    run_solve(specs, out, "z3", timeout_s=20.0, ids=ids[:1])
+    run_solve(SolveJob(specs, out, "z3", timeout_s=20.0, ids=ids[:1]))
     before = out.read_bytes()
     monkeypatch.setattr(files, "os", _FullDiskOs(room=10))  # part of the next line fits
     with pytest.raises(OSError) as raised:
-        run_solve(specs, out, "z3", timeout_s=20.0, ids=ids)
+        run_solve(SolveJob(specs, out, "z3", timeout_s=20.0, ids=ids))
     one_line_error(raised.value, str(out), "No space left on device", "bytes")
     assert out.read_bytes() == before  # the torn line was cut off again
 

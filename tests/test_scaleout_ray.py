@@ -26,7 +26,7 @@ from plans_py.data.defaults import KarelDatasetConfig, VizdoomDatasetConfig
 from plans_py.executors import LOCAL, ExecutorError, ExecutorSpec, open_executor
 from plans_py.formats.specs import Specs
 from plans_py.synth.oracle import oracle_specs
-from plans_py.synth.runner import run_solve
+from plans_py.synth.runner import SolveJob, run_solve
 
 PLANS = [sys.executable, "-m", "plans_py"]
 SRC = str(Path(__file__).resolve().parents[1] / "src")
@@ -234,11 +234,11 @@ def test_karel_parallel_generation_on_ray_gives_the_local_dataset(ray_cluster, t
 def test_solving_on_ray_gives_the_local_solutions_and_resumes(ray_cluster, noisy_specs, tmp_path):
     with Specs(noisy_specs) as specs:
         ids = list(specs.ids)[:12]
-    run_solve(noisy_specs, tmp_path / "local.jsonl", "z3", workers=1, timeout_s=20.0, ids=ids)
+    run_solve(SolveJob(noisy_specs, tmp_path / "local.jsonl", "z3", workers=1, timeout_s=20.0, ids=ids))
     resumed = tmp_path / "ray.jsonl"
-    run_solve(noisy_specs, resumed, "z3", workers=2, timeout_s=20.0, ids=ids[:5], executor=RAY)
+    run_solve(SolveJob(noisy_specs, resumed, "z3", workers=2, timeout_s=20.0, ids=ids[:5], executor=RAY))
     # A second run on the same --out (the first as if stopped after 5 programs) only adds the rest.
-    counts = run_solve(noisy_specs, resumed, "z3", workers=2, timeout_s=20.0, ids=ids, executor=RAY)
+    counts = run_solve(SolveJob(noisy_specs, resumed, "z3", workers=2, timeout_s=20.0, ids=ids, executor=RAY))
     assert sum(counts.values()) == len(ids)
     assert solutions(resumed) == solutions(tmp_path / "local.jsonl")
     assert json.loads(Path(f"{resumed}.meta.json").read_text())["executor"].startswith("ray")

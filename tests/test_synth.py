@@ -312,9 +312,9 @@ def test_cli_infer_and_solve_are_resumable(dataset, tmp_path):
     with Specs(specs) as s:
         first = s.ids[:5]
     out = tmp_path / "solutions.jsonl"
-    from plans_py.synth.runner import run_solve
+    from plans_py.synth.runner import SolveJob, run_solve
 
-    counts = run_solve(specs, out, "z3", ids=first[:3])
+    counts = run_solve(SolveJob(specs, out, "z3", ids=first[:3]))
     assert sum(counts.values()) == 3
     lines = out.read_text().splitlines()
     records = [json.loads(line) for line in lines]
@@ -342,7 +342,7 @@ def test_cli_infer_needs_exactly_one_source(dataset, tmp_path):
 
     runner = CliRunner()
     neither = runner.invoke(cli, ["infer", str(dataset), "--out", str(tmp_path / "x.h5")])
-    assert neither.exit_code != 0 and "either RUN_DIR" in neither.output
+    assert neither.exit_code != 0 and "either a trained network (RUN_DIR or --checkpoint)" in neither.output
     both = runner.invoke(cli, ["infer", str(dataset), str(tmp_path), "--oracle", "--out", str(tmp_path / "x.h5")])
     assert both.exit_code != 0
 

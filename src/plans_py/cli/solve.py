@@ -63,7 +63,7 @@ def solve(specs: Path, out: Path | None, emit_dir: Path | None, filter_mode: str
     """
     from plans_py.formats.specs import check_specs
     from plans_py.synth.prior import check_applies
-    from plans_py.synth.runner import default_backend, run_solve
+    from plans_py.synth.runner import SolveJob, default_backend, run_solve
 
     if (out is None) == (emit_dir is None):
         both = " (not both)" if out is not None else ""
@@ -91,9 +91,9 @@ def solve(specs: Path, out: Path | None, emit_dir: Path | None, filter_mode: str
 
     start = time.perf_counter()
     try:
-        counts = run_solve(specs, out, backend, profile, config, workers, timeout_s, z3_path, backend_choice=choice,
-                           progress=lambda done: bar and bar(done), on_start=on_start, choose=choose,
-                           prior_path=prior_path, executor=executor)
+        job = SolveJob(specs, out, backend, profile, config, workers, timeout_s, z3_path, backend_choice=choice,
+                       choose=choose, prior=prior_path, executor=executor)
+        counts = run_solve(job, progress=lambda done: bar and bar(done), on_start=on_start)
     finally:
         if bar is not None:
             bar.close()

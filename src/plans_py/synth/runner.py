@@ -8,7 +8,8 @@ known; re-running skips the ids already there (a torn last line from a crash is 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from plans_py.dsl.vocab import vocabulary
@@ -152,9 +153,6 @@ def worker_count(requested: int, programs: int, executor: ExecutorSpec = LOCAL) 
     return cap_workers(requested, programs, cpus, work=PROGRAMS_LEFT)
 
 
-_STATE: dict = {}
-
-
 # Backend settings that change which model is answered: a resume must not mix them in one file.
 ANSWER_SETTINGS = ("backend", "z3_default_tactic")
 
@@ -178,94 +176,147 @@ def _check_same_solver(out: Path, description: dict) -> None:
                          f"choose another --out (or set ${TACTIC_VARIABLE}=default for z3's default strategy)")
 
 
+@dataclass(frozen=True)
+class SolveJob:
+    """One `plans solve` run: the specs to solve, the file the solutions go to, and how to search.
+
+    `ids` restricts the run to those programs (all of them by default); `backend_choice` records how the
+    backend was picked (`--backend NAME`, or the default's reason); `executor` says where the `workers`
+    run (plans_py/executors). The solutions are the same for any number of workers and any executor."""
+
+    specs: Path
+    out: Path
+    backend: str
+    profile: str = "paper"
+    filter: FilterConfig = field(default_factory=FilterConfig)
+    workers: int = 1
+    timeout_s: float = 60.0
+    z3_path: str | None = None
+    ids: Sequence[str] | None = None
+    backend_choice: str | None = None
+    choose: str = "first"
+    prior: Path | None = None
+    executor: ExecutorSpec = LOCAL
+
+
+@dataclass
+class _Worker:
+    """What one worker process holds for the whole run: the open specs, its backend, the search."""
+
+    specs: Specs
+    backend: Backend
+    config: SearchConfig
+
+    def close(self) -> None:
+        self.backend.close()
+        self.specs.close()
+
+
+# The worker of this process (a pool's initializer sets it; the program ids then come one at a time).
+_worker: _Worker | None = None
+
+
 def _init_worker(specs_path: str, backend_name: str, z3_path: str | None, config: SearchConfig) -> None:
-    _STATE["specs"] = Specs(specs_path)
-    _STATE["backend"] = make_backend(backend_name, z3_path)
-    _STATE["config"] = config
+    global _worker
+    _worker = _Worker(Specs(specs_path), make_backend(backend_name, z3_path), config)
 
 
 def _solve_one(program_id: str) -> dict:
-    return solve_program(_STATE["specs"][program_id], _STATE["backend"], _STATE["config"])
+    assert _worker is not None, "_init_worker runs first"
+    return solve_program(_worker.specs[program_id], _worker.backend, _worker.config)
 
 
-def run_solve(specs_path: str | Path, out: str | Path, *args, **kwargs) -> dict:
-    """`_run_solve` (below, which lists the arguments) under `out`'s lock, held for the whole run: a
-    second run on the same --out fails at once instead of appending the same programs again."""
-    with exclusive_lock(out, "solutions file"):
-        return _run_solve(specs_path, out, *args, **kwargs)
+def run_solve(job: SolveJob, progress: Callable[[int], None] | None = None,
+              on_start: Callable[[int, int], None] | None = None) -> dict[str, int]:
+    """Solve every program of `job.specs` not yet in `job.out`; returns counts by status. The run holds
+    `job.out`'s lock throughout: a second run on the same file fails at once instead of appending the same
+    programs again. `on_start(programs, todo)` is called once the work is known, `progress(done)` after
+    each program."""
+    if job.timeout_s <= 0:
+        raise ValueError(f"--timeout must be positive, got {job.timeout_s}")
+    with exclusive_lock(job.out, "solutions file"):
+        config, program_ids, meta = _prepare(job)
+        done = read_done(Path(job.out))
+        check_same_specs(Path(job.out), job.specs, meta["specs_sha256"], done)
+        _check_same_search(job, config, done)
+        todo = [i for i in program_ids if i not in done]
+        probe = make_backend(job.backend, job.z3_path)  # fails here, before any work, if the backend is missing
+        try:
+            if done and todo:
+                _check_same_solver(Path(job.out), probe.describe())
+            meta["backend"] = probe.describe()
+        finally:
+            probe.close()
+        if on_start is not None:
+            on_start(len(program_ids), len(todo))
+        Path(job.out).parent.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(f"{job.out}.meta.json", meta)
+        counts = _count(done.values(), set(program_ids))
+        _solve_all(job, config, todo, counts, len(program_ids) - len(todo), progress)
+        meta["counts"] = counts
+        write_json_atomic(f"{job.out}.meta.json", meta)
+        return counts
 
 
-def _run_solve(
-    specs_path: str | Path, out: str | Path, backend: str, profile: str = "paper",
-    filter_config: FilterConfig | None = None, workers: int = 1, timeout_s: float = 60.0,
-    z3_path: str | None = None, ids: list[str] | None = None, backend_choice: str | None = None,
-    progress: Callable[[int], None] | None = None, on_start: Callable[[int, int], None] | None = None,
-    choose: str = "first", prior_path: str | Path | None = None,
-    executor: ExecutorSpec = LOCAL,
-) -> dict:
-    """Solve every program of `specs_path` not yet in `out`; returns counts by status. `executor` says
-    where the `workers` run (plans_py/executors); the solutions are the same for any."""
-    if timeout_s <= 0:
-        raise ValueError(f"--timeout must be positive, got {timeout_s}")
-    prior, prior_sha256 = _prior(choose, prior_path, profile)
-    filter_config = filter_config or FilterConfig()
-    out = Path(out)
-    with Specs(specs_path) as specs:
+def _prepare(job: SolveJob) -> tuple[SearchConfig, list[str], dict]:
+    """The search of `job`, the ids it solves, and its meta record; everything checked before any output."""
+    prior, prior_sha256 = _prior(job.choose, job.prior, job.profile)
+    with Specs(job.specs) as specs:
         env, program_ids, specs_provenance = specs.env, list(specs.ids), specs.provenance
         dataset_identity = specs.dataset_identity
-    vocab = vocabulary(env)
-    config = SearchConfig(env, vocab, get_profile(profile), filter_config, timeout_s, choose, prior)
+    config = SearchConfig(env, vocabulary(env), get_profile(job.profile), job.filter, job.timeout_s, job.choose,
+                          prior)
     config.profile.ladder(env)  # fail early on an environment without a ladder
-    if choose in NEEDS_LIKELIHOOD and env not in likelihood.ENVIRONMENTS:
-        raise ValueError(f"{specs_path}: --choose {choose} models demo2program's "
+    if job.choose in NEEDS_LIKELIHOOD and env not in likelihood.ENVIRONMENTS:
+        raise ValueError(f"{job.specs}: --choose {job.choose} models demo2program's "
                          f"{', '.join(likelihood.ENVIRONMENTS)} generator only, and these are {env} specs")
-    if ids is not None:
-        unknown = sorted(set(ids) - set(program_ids))
+    if job.ids is not None:
+        unknown = sorted(set(job.ids) - set(program_ids))
         if unknown:
-            raise ValueError(f"{specs_path}: no program {unknown[0]!r}")
-        program_ids = [i for i in program_ids if i in set(ids)]
-    check_output(out, "solutions", [specs_path], allowed=("other",))  # "other": read_done decides
-    check_output(f"{out}.meta.json", "solve-meta", [specs_path])
-    specs_sha256 = file_sha256(specs_path)
-    done = read_done(out)
-    check_same_specs(out, specs_path, specs_sha256, done)
-    for record in done.values():
-        mine = {"backend": backend, "profile": profile, "filter": filter_config.mode}
-        if config.profile.candidates > 1:
-            mine["choose"] = choose
-        theirs = {key: record.get(key) for key in mine}
-        if theirs != mine:
-            raise ValueError(
-                f"{out}: already holds results made with {theirs}, not {mine}; choose another --out"
-            )
-    todo = [i for i in program_ids if i not in done]
-    probe = make_backend(backend, z3_path)  # fails here, before any work, if the backend is missing
-    if done and todo:
-        _check_same_solver(out, probe.describe())
-    if on_start is not None:
-        on_start(len(program_ids), len(todo))
+            raise ValueError(f"{job.specs}: no program {unknown[0]!r}")
+        program_ids = [i for i in program_ids if i in set(job.ids)]
+    check_output(job.out, "solutions", [job.specs], allowed=("other",))  # "other": read_done decides
+    check_output(f"{job.out}.meta.json", "solve-meta", [job.specs])
+    specs_sha256 = file_sha256(job.specs)
     meta = provenance(
-        "plans solve", specs=str(specs_path), specs_sha256=specs_sha256, dataset_identity=dataset_identity,
-        specs_provenance=specs_provenance, backend=probe.describe(),
-        profile=profile, filter=filter_config.__dict__ | {"proportions": list(filter_config.proportions)},
-        timeout_s=timeout_s, workers=workers, executor=executor.describe(), keys=list(RESULT_KEYS),
-        backend_choice=backend_choice or f"--backend {backend}",
+        "plans solve", specs=str(job.specs), specs_sha256=specs_sha256, dataset_identity=dataset_identity,
+        specs_provenance=specs_provenance, backend=None, profile=job.profile,
+        filter=job.filter.__dict__ | {"proportions": list(job.filter.proportions)},
+        timeout_s=job.timeout_s, workers=job.workers, executor=job.executor.describe(), keys=list(RESULT_KEYS),
+        backend_choice=job.backend_choice or f"--backend {job.backend}",
     )
     if config.profile.candidates > 1:
-        meta.update(choose=choose, prior=None if prior_path is None else str(prior_path), prior_sha256=prior_sha256,
-                    keys=list(RESULT_KEYS + CHOICE_KEYS))
-    probe.close()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(f"{out}.meta.json", meta)
-    counts: dict[str, int] = {}
+        meta.update(choose=job.choose, prior=None if job.prior is None else str(job.prior),
+                    prior_sha256=prior_sha256, keys=list(RESULT_KEYS + CHOICE_KEYS))
+    return config, program_ids, meta
+
+
+def _check_same_search(job: SolveJob, config: SearchConfig, done: dict[str, dict]) -> None:
+    """Refuse to add lines to a file whose lines were solved with another backend, profile, filter or choice."""
+    mine = {"backend": job.backend, "profile": job.profile, "filter": job.filter.mode}
+    if config.profile.candidates > 1:
+        mine["choose"] = job.choose
     for record in done.values():
-        if record.get("id") in set(program_ids):
+        theirs = {key: record.get(key) for key in mine}
+        if theirs != mine:
+            raise ValueError(f"{job.out}: already holds results made with {theirs}, not {mine}; choose another --out")
+
+
+def _count(records, ids: set[str]) -> dict[str, int]:
+    counts: dict[str, int] = {}
+    for record in records:
+        if record.get("id") in ids:
             counts[record["status"]] = counts.get(record["status"], 0) + 1
-    finished = len(program_ids) - len(todo)
+    return counts
+
+
+def _solve_all(job: SolveJob, config: SearchConfig, todo: list[str], counts: dict[str, int], finished: int,
+               progress: Callable[[int], None] | None) -> None:
+    """Solve `todo`, appending each record to `job.out` as it comes and counting it in `counts`."""
     if progress is not None:
         progress(finished)
     # Each line is written whole and synced, or cut off again with one error line on a full disk.
-    with AppendFile(out) as handle:
+    with AppendFile(job.out) as handle:
 
         def write(record: dict) -> None:
             nonlocal finished
@@ -275,25 +326,29 @@ def _run_solve(
             if progress is not None:
                 progress(finished)
 
-        workers = worker_count(workers, len(todo), executor)
-        if workers <= 1 and executor.kind == "local":
-            _init_worker(str(specs_path), backend, z3_path, config)
-            try:
-                for program_id in todo:
-                    write(_solve_one(program_id))
-            finally:
-                _STATE["backend"].close()
-                _STATE["specs"].close()
-                _STATE.clear()
+        workers = worker_count(job.workers, len(todo), job.executor)
+        initargs = (str(job.specs), job.backend, job.z3_path, config)
+        if workers <= 1 and job.executor.kind == "local":
+            _solve_here(initargs, todo, write)
         elif todo:
             # Local workers die with this process (even on SIGKILL), and their Racket workers with them;
             # Ray actors are killed at the end (plans_py/executors). Ctrl-C, SIGTERM or a failure drops
             # the queued programs and kills the workers at once; what is written stays valid. Lines are
             # written here, in the order programs finish, so nothing done waits on a slow one.
-            initargs = (str(specs_path), backend, z3_path, config)
-            with open_executor(executor, workers, _init_worker, initargs, work=Work(len(todo), PROGRAMS_LEFT)) as pool:
+            with open_executor(job.executor, workers, _init_worker, initargs,
+                               work=Work(len(todo), PROGRAMS_LEFT)) as pool:
                 for _, record in pool.map_unordered(_solve_one, [(program_id,) for program_id in todo]):
                     write(record)
-    meta["counts"] = counts
-    write_json_atomic(f"{out}.meta.json", meta)
-    return counts
+
+
+def _solve_here(initargs: tuple, todo: list[str], write: Callable[[dict], None]) -> None:
+    """One worker, this process: the same worker state as a pool's, closed at the end."""
+    global _worker
+    _init_worker(*initargs)
+    try:
+        for program_id in todo:
+            write(_solve_one(program_id))
+    finally:
+        if _worker is not None:
+            _worker.close()
+        _worker = None
