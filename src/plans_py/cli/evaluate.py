@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
-import dataclasses
-import hashlib
 from pathlib import Path
 
 import click
@@ -43,63 +40,20 @@ def evaluate(dataset_dir: Path, solutions: Path, out: Path, split: str, train_fr
     SOLUTIONS.meta.json, written by `plans solve`, must say they were solved for DATASET_DIR
     (or give --no-dataset-check). See docs/evaluation.md.
     """
+    from plans_py.api import evaluate as run_evaluation
+    from plans_py.api import semantic_options
     from plans_py.cli.common import Progress
-    from plans_py.data.dataset import Dataset
-    from plans_py.evaluate.metrics import SemanticOptions, check_ids, evaluate_solutions, result_rows, summarize
     from plans_py.evaluate.report import format_summary
-    from plans_py.formats.results import write_results
-    from plans_py.formats.solutions import read_solutions
-    from plans_py.provenance import provenance
 
-    options = SemanticOptions(enabled=semantic)
-    if semantic_max_actions is not None:
-        options = dataclasses.replace(options, max_actions=semantic_max_actions)
-    if semantic_max_nodes is not None:
-        options = dataclasses.replace(options, max_nodes=semantic_max_nodes)
-    from plans_py.formats.solutions import check_dataset_identity
-    from plans_py.guards import check_output, dataset_files
-    from plans_py.identity import dataset_identity
-
-    reference_files = [] if train_from is None else dataset_files(train_from)
-    check_output(out, "results", [*dataset_files(dataset_dir), *reference_files, solutions,
-                                  f"{solutions}.meta.json"])
-    parsed = read_solutions(solutions)
-    identity = dataset_identity(dataset_dir)
-    if dataset_check:
-        warning = check_dataset_identity(solutions, dataset_dir, identity)
-        if warning is not None:
-            click.echo(f"warning: {warning}", err=True)
-    with Dataset(dataset_dir) as dataset, contextlib.ExitStack() as stack:
-        trained_on = None if train_from is None else stack.enter_context(Dataset(train_from))
-        num_split = len(dataset.split(split))
-        check_ids(dataset, parsed, split)  # before the progress bar, so an error is one clean line
-        bar = Progress(len(parsed.solutions), "evaluate")
-        try:
-            results = evaluate_solutions(dataset, parsed, split, options, bar, trained_on=trained_on)
-        finally:
+    bars: list[Progress] = []
+    try:
+        result = run_evaluation(
+            dataset_dir, solutions, out, split=split, train_from=train_from, label=label,
+            semantic=semantic_options(semantic, semantic_max_actions, semantic_max_nodes),
+            dataset_check=dataset_check, warn=lambda warning: click.echo(f"warning: {warning}", err=True),
+            on_start=lambda total: bars.append(Progress(total, "evaluate")), progress=lambda done: bars[0](done))
+    finally:
+        for bar in bars:
             bar.close()
-        env = dataset.env
-    record = {
-        "provenance": provenance(
-            "plans evaluate",
-            dataset=str(dataset_dir),
-            dataset_identity=identity,
-            env=env,
-            split=split,
-            **({} if train_from is None else {"train_from": str(train_from),
-                                             "train_from_identity": dataset_identity(train_from)}),
-            solutions=str(solutions),
-            solutions_sha256=hashlib.sha256(solutions.read_bytes()).hexdigest(),
-            solutions_provenance=parsed.provenance,
-            label=label,
-            semantic={"enabled": options.enabled, "max_actions": options.max_actions,
-                      "max_nodes": options.max_nodes},
-            # Only a skipped check is recorded, so that the provenance of a checked run is what it was.
-            **({} if dataset_check else {"dataset_check": "skipped (--no-dataset-check)"}),
-        ),
-        "summary": summarize(results, parsed, num_split),
-        "programs": result_rows(results),
-    }
-    write_results(out, record)
-    click.echo(format_summary(record))
+    click.echo(format_summary(result.record))
     click.echo(f"wrote {out}")

@@ -34,6 +34,4 @@ def karel(out_dir: Path, config_path: Path | None, workers: int, executor, **fla
     Each program has 10 seen and 5 unseen demonstrations with their states (8x8x16 booleans), actions
     and perceptions; splits are id.txt blocks train/test/val in that order.
     """
-    from plans_py.data.karel_dataset import generate_dataset
-
-    run_generation("karel", out_dir, config_path, flags, generate_dataset, workers, executor=executor)
+    run_generation("karel", out_dir, config_path, flags, workers, executor=executor)

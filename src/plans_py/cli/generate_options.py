@@ -45,10 +45,11 @@ def dataset_options(defaults, seed_help: str, workers_help: str) -> Callable:
     return decorate
 
 
-def run_generation(env: str, out_dir: Path, config_path: Path | None, flags: dict, generate: Callable,
-                   workers: int, note: str = "", executor: ExecutorSpec = LOCAL) -> None:
-    """Check the [dataset] values and OUT_DIR before `generate` creates anything (a bad value leaves no
+def run_generation(env: str, out_dir: Path, config_path: Path | None, flags: dict, workers: int, note: str = "",
+                   executor: ExecutorSpec = LOCAL) -> None:
+    """Check the [dataset] values and OUT_DIR before `api.generate` creates anything (a bad value leaves no
     output behind), run it under a progress bar and print what it wrote."""
+    from plans_py import api
     from plans_py.data.dataset_config import dataset_config
     from plans_py.data.exclusion import excluded_programs, parse_splits
     from plans_py.guards import check_dataset_dir
@@ -71,7 +72,8 @@ def run_generation(env: str, out_dir: Path, config_path: Path | None, flags: dic
     start = time.perf_counter()
     bar = Progress(config.num_total, f"generate {env}")
     try:
-        path = generate(out_dir, config, workers=workers, progress=bar, executor=executor, exclude=exclude)
+        path = api.generate(env, out_dir, config, workers=workers, progress=bar, executor=executor,
+                            exclude=exclude) / "data.hdf5"
     finally:
         bar.close()
     elapsed = time.perf_counter() - start

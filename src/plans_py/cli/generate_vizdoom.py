@@ -20,11 +20,10 @@ def _command(variant: str, name: str, summary: str):
     @click.option("--max-demo-length", type=click.IntRange(2),
                   help=f"Longest demonstration, in frames [default: {base.max_demo_length}].")
     def command(out_dir: Path, config_path: Path | None, workers: int, executor, **flags) -> None:
-        from plans_py.data.vizdoom_dataset import generate_dataset
         from plans_py.envs.vizdoom import EngineUnavailable
 
         try:
-            run_generation(name, out_dir, config_path, flags, generate_dataset, workers,
+            run_generation(name, out_dir, config_path, flags, workers,
                            note=f" (statistics in {out_dir / 'stats.json'})", executor=executor)
         except EngineUnavailable as error:
             raise click.ClickException(str(error)) from None

@@ -88,27 +88,20 @@ def infer(dataset_dir: Path, run_dir: Path | None, oracle: bool, out: Path, spli
     if oracle and step is not None:
         raise click.UsageError("--step is for a network's kept checkpoints only, not --oracle")
 
-    from plans_py.formats.specs import summary_path, write_summary
-    from plans_py.guards import check_output, dataset_files, run_files
+    from plans_py import api
 
-    inputs = [*dataset_files(dataset_dir), *(run_files(run_dir) if run_dir is not None else [])]
-    check_output(out, "specs", inputs)
-    check_output(summary_path(out), "json", inputs, option="--out (its .summary.json)")
     with _bar() as bar:
         if oracle:
-            from plans_py.synth.oracle import oracle_specs
-
-            summary = oracle_specs(dataset_dir, out, split=split, k=k, noise=noise, seed=seed, progress=bar)
+            result = api.infer_oracle(dataset_dir, out, split=split, k=k, noise=noise, seed=seed, progress=bar)
         else:
             try:
-                from plans_py.neural.infer import infer_specs
+                import plans_py.neural.infer  # noqa: F401  (torch: not every installation has it)
             except ImportError as error:
                 raise click.ClickException(f"network inference is unavailable here ({error}); use --oracle") from None
 
-            summary = infer_specs(dataset_dir, run_dir, out, split=split, k=k, batch_size=batch_size,
-                                  device=device, progress=bar, step=step, tta=tta, calibrate=calibrate)
-    # Kept beside the specs so that reports can quote it (e.g. inference time per program).
-    write_summary(out, summary)
+            result = api.infer_network(dataset_dir, run_dir, out, split=split, k=k, batch_size=batch_size,
+                                       device=device, step=step, tta=tta, calibrate=calibrate, progress=bar)
+    summary = result.summary
     click.echo(", ".join(f"{key}: {value}" for key, value in summary.items() if key != "calibration"))
 
 

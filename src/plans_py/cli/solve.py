@@ -61,19 +61,18 @@ def solve(specs: Path, out: Path | None, emit_dir: Path | None, filter_mode: str
     the programs already in --out. Provenance goes to OUT.meta.json. With --emit-sketches DIR the
     queries are written as Racket files instead, and nothing is solved.
     """
-    from plans_py.formats.specs import check_specs
-    from plans_py.synth.prior import check_applies
-    from plans_py.synth.runner import SolveJob, default_backend, run_solve
+    from plans_py import api
+    from plans_py.synth.runner import default_backend
 
     if (out is None) == (emit_dir is None):
         both = " (not both)" if out is not None else ""
         raise click.UsageError(f"give --out (solve the programs) or --emit-sketches DIR (write their queries){both}")
-    check_specs(specs)  # every program read once, so a bad file is refused before anything is written
     if emit_dir is not None:
+        from plans_py.formats.specs import check_specs
+
+        check_specs(specs)  # every program read once, so a bad file is refused before anything is written
         _emit(specs, emit_dir, profile, FilterConfig(filter_mode, action_threshold, perception_threshold), z3_path)
         return
-    if prior_path is not None:
-        check_applies(prior_path, specs)  # before --out and its meta file exist
     if backend is None:
         backend, why = default_backend()
         choice = f"default: {backend} ({why})"
@@ -91,9 +90,9 @@ def solve(specs: Path, out: Path | None, emit_dir: Path | None, filter_mode: str
 
     start = time.perf_counter()
     try:
-        job = SolveJob(specs, out, backend, profile, config, workers, timeout_s, z3_path, backend_choice=choice,
-                       choose=choose, prior=prior_path, executor=executor)
-        counts = run_solve(job, progress=lambda done: bar and bar(done), on_start=on_start)
+        job = api.SolveJob(specs, out, backend, profile, config, workers, timeout_s, z3_path, backend_choice=choice,
+                           choose=choose, prior=prior_path, executor=executor)
+        counts = api.solve(job, progress=lambda done: bar and bar(done), on_start=on_start).counts
     finally:
         if bar is not None:
             bar.close()

@@ -36,8 +36,8 @@ def train(dataset_dir: Path, run_dir: Path, config_file: Path | None, arch: str 
     """
     from tqdm import tqdm
 
+    from plans_py import api
     from plans_py.guards import check_run_dir
-    from plans_py.locks import exclusive_lock
     from plans_py.neural.distributed import torchrun_rank
     from plans_py.neural.train import TrainConfig, read_config
     from plans_py.neural.train import train as run_training
@@ -68,10 +68,9 @@ def train(dataset_dir: Path, run_dir: Path, config_file: Path | None, arch: str 
             bar.set_postfix({k: v for k, v in shown.items() if v}, refresh=False)
         bar.refresh()
 
-    # One trainer per run directory: a second one would interleave checkpoints and metrics rows.
+    # One trainer per run directory (api.train holds its lock): a second would interleave checkpoints.
     try:
-        with exclusive_lock(run_dir, "run directory"):
-            row = run_training(dataset_dir, run_dir, config, progress=progress, log=say, rank=rank)
+        row = api.train(dataset_dir, run_dir, config, progress=progress, log=say, rank=rank)
     finally:
         bar.close()
     summary = ", ".join(f"{key} {row[key]}" for key in ("step", "loss", "val_exact_demo") if row.get(key))
