@@ -158,115 +158,142 @@ def stages(config: ExperimentConfig, run_dir: Path, generate_workers: int = 1) -
     generation stays the sequential, bit-exact stream, so it runs in the generate stage's own process
     whatever the [executor] table says. The [executor] table and [train] nproc_per_node say where the
     stages run, not what they make: they are not part of any stage's settings either."""
-    layout = RunLayout(run_dir)
-    dataset = layout.dataset
-    out: list[Stage] = []
-    generate = ["generate", GENERATE_COMMANDS[config.env], str(dataset), "--config", str(layout.config)]
-    if config.env != "karel":
-        generate += config.executor.options()
-    if config.env != "karel" and generate_workers > 1:
-        generate += ["--workers", str(generate_workers)]
-    generated = {"[experiment] env": config.env, **_table(config, "dataset")}
-    out.append(Stage("generate", dataset, plans_command(*generate), layout.dataset_done.exists,
-                     generated))
+    plan = _Plan(config, RunLayout(run_dir))
+    plan.generate(generate_workers)
+    plan.prior()
+    plan.train()
+    plan.infer()
+    plan.solve()
+    return plan.out
+
+
+@dataclass
+class _Plan:
+    """The stage list as it is built, with the settings each later stage inherits from its inputs'."""
+
+    config: ExperimentConfig
+    layout: RunLayout
+    out: list[Stage] = field(default_factory=list)
+    generated: dict[str, object] = field(default_factory=dict)  # the dataset's settings
     # The specs are read from, and evaluated on, the locked split where the config has one; the network,
-    # the prior and the in-train marks still come from `dataset`.
-    tested, tested_with = dataset, generated
-    if config.locked is not None:
-        tested, tested_with = layout.locked_dataset, {**generated, **_table(config, "locked")}
-        locked = [*generate[:2], str(tested), "--config", str(layout.config), "--num-train", "0", "--num-val", "0",
-                  "--num-test", str(config.locked.num_test), "--seed", str(config.locked.seed),
+    # the prior and the in-train marks still come from the dataset.
+    tested: Path | None = None
+    tested_with: dict[str, object] = field(default_factory=dict)
+    prior_settings: dict[str, object] = field(default_factory=dict)
+    trained: dict[int, dict[str, object]] = field(default_factory=dict)
+    inferred: dict[str, dict[str, object]] = field(default_factory=dict)
+
+    def add(self, name: str, output: Path, command: tuple[str, ...], complete: Callable[[], bool],
+            settings: Mapping[str, object]) -> None:
+        self.out.append(Stage(name, output, command, complete, settings))
+
+    def generate(self, workers: int) -> None:
+        config, layout, dataset = self.config, self.layout, self.layout.dataset
+        generate = ["generate", GENERATE_COMMANDS[config.env], str(dataset), "--config", str(layout.config)]
+        if config.env != "karel":
+            generate += config.executor.options()
+        if config.env != "karel" and workers > 1:
+            generate += ["--workers", str(workers)]
+        self.generated = {"[experiment] env": config.env, **_table(config, "dataset")}
+        self.add("generate", dataset, plans_command(*generate), layout.dataset_done.exists, self.generated)
+        self.tested, self.tested_with = dataset, self.generated
+        if config.locked is None:
+            return
+        self.tested, self.tested_with = layout.locked_dataset, {**self.generated, **_table(config, "locked")}
+        locked = [*generate[:2], str(self.tested), "--config", str(layout.config), "--num-train", "0",
+                  "--num-val", "0", "--num-test", str(config.locked.num_test), "--seed", str(config.locked.seed),
                   "--exclude-programs", str(dataset), "--exclude-splits", ",".join(config.locked.exclude),
                   *generate[5:]]
-        out.append(Stage("generate locked", tested, plans_command(*locked), layout.locked_done.exists, tested_with))
-    prior: dict[str, object] = {}
-    if any(choose in NEEDS_PRIOR for _, choose in config.variants):
+        self.add("generate locked", self.tested, plans_command(*locked), layout.locked_done.exists, self.tested_with)
+
+    def prior(self) -> None:
+        config, layout = self.config, self.layout
+        if not any(choose in NEEDS_PRIOR for _, choose in config.variants):
+            return
         kind = [] if config.prior_kind is None else ["--kind", config.prior_kind]
-        prior = {**generated, "[prior] kind": config.prior_kind}
-        out.append(Stage("prior", layout.prior,
-                         plans_command("prior", str(dataset), "--out", str(layout.prior), *kind),
-                         layout.prior.exists, prior))
-    trained_table = {key: value for key, value in _table(config, "train").items() if key != "[train] nproc_per_node"}
-    trained = {seed: {**generated, **trained_table, "[experiment] device": config.device, "seed": seed}
-               for seed in config.seeds}
-    for seed in config.seeds:
-        model = layout.model(seed)
-        command = ["train", str(dataset), "--out", str(model), "--config", str(layout.config),
-                   "--seed", str(seed), "--device", config.device]
-        steps = int(config.train.get("steps", 0)) or None
-        nproc = training_processes(config)
-        launch = plans_command(*command) if nproc == 1 else torchrun_command(nproc, *command)
-        out.append(Stage(f"train seed {seed}", model, launch, _train_complete(model, steps), trained[seed]))
-    inferred: dict[str, dict[str, object]] = {}
-    # Test-time augmentation is a setting of the network's specs only when used, so that runs made
-    # before it existed keep their recorded settings.
-    tta = [] if config.infer_tta == "none" else ["--tta", config.infer_tta]
-    tta_setting = {} if config.infer_tta == "none" else {"[infer] tta": config.infer_tta}
-    if config.infer_calibrate:  # likewise
-        tta, tta_setting = [*tta, "--calibrate"], {**tta_setting, "[infer] calibrate": True}
-    for k in config.infer_k:
-        common = ["--split", config.infer_split, "--k", str(k)]
-        if config.oracle:
-            specs = layout.specs(f"oracle_k{k}")
-            inferred[f"oracle_k{k}"] = {**tested_with, "[infer] split": config.infer_split, "k": k}
-            out.append(Stage(f"infer oracle k={k}", specs,
-                             plans_command("infer", str(tested), "--oracle", *common, "--out", str(specs)),
-                             specs.exists, inferred[f"oracle_k{k}"]))
+        self.prior_settings = {**self.generated, "[prior] kind": config.prior_kind}
+        self.add("prior", layout.prior, plans_command("prior", str(layout.dataset), "--out", str(layout.prior), *kind),
+                 layout.prior.exists, self.prior_settings)
+
+    def train(self) -> None:
+        config, layout = self.config, self.layout
+        table = {key: value for key, value in _table(config, "train").items() if key != "[train] nproc_per_node"}
+        self.trained = {seed: {**self.generated, **table, "[experiment] device": config.device, "seed": seed}
+                        for seed in config.seeds}
         for seed in config.seeds:
-            specs = layout.specs(f"seed_{seed}_k{k}")
             model = layout.model(seed)
-            command = ["infer", str(tested), str(model), *common, "--batch-size", str(config.infer_batch_size),
-                       "--device", config.device, *tta, "--out", str(specs)]
-            inferred[f"seed_{seed}_k{k}"] = {**trained[seed], **tested_with, "[infer] split": config.infer_split,
-                                             "[infer] batch_size": config.infer_batch_size, "k": k, **tta_setting}
-            out.append(Stage(f"infer seed {seed} k={k}", specs, plans_command(*command), specs.exists,
-                             inferred[f"seed_{seed}_k{k}"]))
-    common = ["--split", config.infer_split, "--k", str(config.quality_k)]
-    for seed in config.seeds:
-        for step in config.keep_steps:
-            name = checkpoint_specs_name(config, seed, step)
-            if name == f"seed_{seed}_k{config.quality_k}":
-                continue  # the last checkpoint: the main run's specs
-            specs = layout.specs(name)
-            command = ["infer", str(tested), str(layout.model(seed)), "--step", str(step), *common,
-                       "--batch-size", str(config.infer_batch_size), "--device", config.device, *tta,
-                       "--out", str(specs)]
-            inferred[name] = {**trained[seed], **tested_with, "[infer] split": config.infer_split,
-                              "[infer] batch_size": config.infer_batch_size, "k": config.quality_k, "step": step,
-                              **tta_setting}
-            out.append(Stage(f"infer seed {seed} step {step}", specs, plans_command(*command), specs.exists,
-                             inferred[name]))
-    for p in config.noise:
-        name = f"oracle_noise{p:g}_k{config.quality_k}"
-        specs = layout.specs(name)
-        command = ["infer", str(tested), "--oracle", "--noise", str(p), "--seed", "0", *common, "--out", str(specs)]
-        inferred[name] = {**tested_with, "[infer] split": config.infer_split, "k": config.quality_k, "noise": p}
-        out.append(Stage(f"infer oracle noise {p:g}", specs, plans_command(*command), specs.exists, inferred[name]))
-    # "auto" leaves the choice to `plans solve`: Rosette where installed, else Z3 (printed and recorded).
-    backend = [] if config.backend == "auto" else ["--backend", config.backend]
-    for run in _all_solve_runs(config):
-        specs = layout.specs(run.specs_name)
-        solutions = layout.solutions(run.name)
-        command = ["solve", str(specs), "--filter", run.filter, *backend, "--profile", run.profile,
-                   "--workers", str(config.solve_workers), "--timeout", str(config.timeout), "--out", str(solutions),
-                   *config.executor.options()]
-        # [solve] workers is left out: how many programs run at once does not change the programs.
-        solved = {**inferred[run.specs_name], "[solve] backend": config.backend, "[solve] profile": run.profile,
-                  "[solve] timeout": config.timeout, "filter": run.filter}
-        if get_profile(run.profile).candidates > 1:
-            command += ["--choose", run.choose]
-            solved["choose"] = run.choose
-            if run.choose in NEEDS_PRIOR:
-                command += ["--prior", str(layout.prior)]
-                solved.update(prior)
-        out.append(Stage(f"solve {run.name}", solutions, plans_command(*command),
-                         lambda s=solutions: _solutions_complete(s), solved))
-        results = layout.results(run.name)
-        command = ["evaluate", str(tested), str(solutions), "--split", config.infer_split, "--out", str(results)]
-        if config.locked is not None:
-            command += ["--train-from", str(dataset)]
-        out.append(Stage(f"evaluate {run.name}", results, plans_command(*command), results.exists, solved))
-    return out
+            command = ["train", str(layout.dataset), "--out", str(model), "--config", str(layout.config),
+                       "--seed", str(seed), "--device", config.device]
+            steps = int(config.train.get("steps", 0)) or None
+            nproc = training_processes(config)
+            launch = plans_command(*command) if nproc == 1 else torchrun_command(nproc, *command)
+            self.add(f"train seed {seed}", model, launch, _train_complete(model, steps), self.trained[seed])
+
+    def infer(self) -> None:
+        config, layout, tested = self.config, self.layout, str(self.tested)
+        # Test-time augmentation is a setting of the network's specs only when used, so that runs made
+        # before it existed keep their recorded settings.
+        tta = [] if config.infer_tta == "none" else ["--tta", config.infer_tta]
+        tta_setting = {} if config.infer_tta == "none" else {"[infer] tta": config.infer_tta}
+        if config.infer_calibrate:  # likewise
+            tta, tta_setting = [*tta, "--calibrate"], {**tta_setting, "[infer] calibrate": True}
+        network = {"[infer] split": config.infer_split, "[infer] batch_size": config.infer_batch_size}
+        options = ["--batch-size", str(config.infer_batch_size), "--device", config.device, *tta]
+        for k in config.infer_k:
+            common = ["--split", config.infer_split, "--k", str(k)]
+            if config.oracle:
+                self._infer(f"oracle_k{k}", f"infer oracle k={k}", ["infer", tested, "--oracle", *common],
+                            {**self.tested_with, "[infer] split": config.infer_split, "k": k})
+            for seed in config.seeds:
+                self._infer(f"seed_{seed}_k{k}", f"infer seed {seed} k={k}",
+                            ["infer", tested, str(layout.model(seed)), *common, *options],
+                            {**self.trained[seed], **self.tested_with, **network, "k": k, **tta_setting})
+        common = ["--split", config.infer_split, "--k", str(config.quality_k)]
+        for seed in config.seeds:
+            for step in config.keep_steps:
+                name = checkpoint_specs_name(config, seed, step)
+                if name == f"seed_{seed}_k{config.quality_k}":
+                    continue  # the last checkpoint: the main run's specs
+                self._infer(name, f"infer seed {seed} step {step}",
+                            ["infer", tested, str(layout.model(seed)), "--step", str(step), *common, *options],
+                            {**self.trained[seed], **self.tested_with, **network, "k": config.quality_k,
+                             "step": step, **tta_setting})
+        for p in config.noise:
+            self._infer(f"oracle_noise{p:g}_k{config.quality_k}", f"infer oracle noise {p:g}",
+                        ["infer", tested, "--oracle", "--noise", str(p), "--seed", "0", *common],
+                        {**self.tested_with, "[infer] split": config.infer_split, "k": config.quality_k, "noise": p})
+
+    def _infer(self, name: str, stage: str, command: list[str], settings: dict[str, object]) -> None:
+        specs = self.layout.specs(name)
+        self.inferred[name] = settings
+        self.add(stage, specs, plans_command(*command, "--out", str(specs)), specs.exists, settings)
+
+    def solve(self) -> None:
+        config, layout = self.config, self.layout
+        # "auto" leaves the choice to `plans solve`: Rosette where installed, else Z3 (printed and recorded).
+        backend = [] if config.backend == "auto" else ["--backend", config.backend]
+        for run in _all_solve_runs(config):
+            specs, solutions = layout.specs(run.specs_name), layout.solutions(run.name)
+            command = ["solve", str(specs), "--filter", run.filter, *backend, "--profile", run.profile,
+                       "--workers", str(config.solve_workers), "--timeout", str(config.timeout),
+                       "--out", str(solutions), *config.executor.options()]
+            # [solve] workers is left out: how many programs run at once does not change the programs.
+            solved = {**self.inferred[run.specs_name], "[solve] backend": config.backend,
+                      "[solve] profile": run.profile, "[solve] timeout": config.timeout, "filter": run.filter}
+            if get_profile(run.profile).candidates > 1:
+                command += ["--choose", run.choose]
+                solved["choose"] = run.choose
+                if run.choose in NEEDS_PRIOR:
+                    command += ["--prior", str(layout.prior)]
+                    solved.update(self.prior_settings)
+            self.add(f"solve {run.name}", solutions, plans_command(*command),
+                     lambda s=solutions: _solutions_complete(s), solved)
+            results = layout.results(run.name)
+            command = ["evaluate", str(self.tested), str(solutions), "--split", config.infer_split,
+                       "--out", str(results)]
+            if config.locked is not None:
+                command += ["--train-from", str(layout.dataset)]
+            self.add(f"evaluate {run.name}", results, plans_command(*command), results.exists, solved)
 
 
 def _train_complete(model: Path, steps: int | None) -> Callable[[], bool]:
