@@ -181,27 +181,10 @@ def load_config(path: str | Path) -> ExperimentConfig:
         raise ConfigError(f"{path}: [experiment] seeds = [] trains no network, so [infer] oracle must be true")
     dataset_config(tables["dataset"], env)  # the generate stage's checks, now rather than at that stage
     from plans_py.neural.train import train_table_values  # imports torch: only once the cheap checks passed
-    from plans_py.neural.tta import TTA_MODES, check_tta
 
     train_values = train_table_values(tables["train"])
-    tta = expect_choice(infer, "tta", TTA_MODES, "none")
-    try:
-        if seeds:
-            check_tta(tta, benchmark_environment(env), train_values.get("arch") or "plans")
-    except ValueError as error:
-        raise ConfigError(f"{infer.where('tta')}: {error}") from None
-    calibrate = expect_bool(infer, "calibrate", False)
-    if calibrate and seeds and (train_values.get("arch") or "plans") not in ("aligned", "paired"):
-        raise ConfigError(f"{infer.where('calibrate')}: temperatures are fitted for a frame-aligned network "
-                          f"(aligned or paired), not [train] arch {train_values.get('arch') or 'plans'!r}")
+    tta, calibrate = _network_reading(infer, env, train_values.get("arch") or "plans", bool(seeds))
     locked = _locked(tables["locked"], infer, calibrate)
-    executor = tables["executor"]
-    try:
-        executor_spec = ExecutorSpec(expect_choice(executor, "kind", EXECUTORS, "local"),
-                                     expect_str(executor, "address", None),
-                                     expect_float(executor, "cpus_per_task", 1.0, minimum=0, min_open=True))
-    except ExecutorError as error:
-        raise ConfigError(f"{path}: [executor] {error}") from None
     return ExperimentConfig(
         path=path,
         name=expect_str(experiment, "name", path.stem),
@@ -224,11 +207,36 @@ def load_config(path: str | Path) -> ExperimentConfig:
         timeout=expect_float(solve, "timeout", 30.0, minimum=0, min_open=True),
         solve_workers=expect_int(solve, "workers", 2, minimum=1),
         device=expect_device(experiment, "device", "cpu"),
-        executor=executor_spec,
+        executor=_executor(path, tables["executor"]),
         nproc_per_node=expect_int(tables["train"], "nproc_per_node", 1, minimum=1),
         locked=locked,
         raw=raw,
     )
+
+
+def _network_reading(infer: Table, env: str, arch: str, trains: bool) -> tuple[str, bool]:
+    """[infer] tta and calibrate, checked against the network that reads the demos (when one is trained)."""
+    from plans_py.neural.tta import TTA_MODES, check_tta
+
+    tta = expect_choice(infer, "tta", TTA_MODES, "none")
+    try:
+        if trains:
+            check_tta(tta, benchmark_environment(env), arch)
+    except ValueError as error:
+        raise ConfigError(f"{infer.where('tta')}: {error}") from None
+    calibrate = expect_bool(infer, "calibrate", False)
+    if calibrate and trains and arch not in ("aligned", "paired"):
+        raise ConfigError(f"{infer.where('calibrate')}: temperatures are fitted for a frame-aligned network "
+                          f"(aligned or paired), not [train] arch {arch!r}")
+    return tta, calibrate
+
+
+def _executor(path: Path, executor: Table) -> ExecutorSpec:
+    try:
+        return ExecutorSpec(expect_choice(executor, "kind", EXECUTORS, "local"), expect_str(executor, "address", None),
+                            expect_float(executor, "cpus_per_task", 1.0, minimum=0, min_open=True))
+    except ExecutorError as error:
+        raise ConfigError(f"{path}: [executor] {error}") from None
 
 
 def _locked(table: Table, infer: Table, calibrate: bool) -> LockedSplit | None:
