@@ -93,9 +93,7 @@ def infer_specs(
     calibrated = {} if temperatures is None else {"temperatures": temperatures.to_dict()}
     meta = provenance("plans infer", dataset=str(dataset_dir), run=str(run_dir), split=split, k=k,
                       checkpoint_step=int(state["step"]), arch=arch, tta=tta, **calibrated)
-    exact_demo_count = exact_program_count = dropped_total = 0
-    calibration = {name: {"tokens": [0] * (len(CALIBRATION_EDGES) - 1), "correct": [0] * (len(CALIBRATION_EDGES) - 1)}
-                   for name in ("action", "perception")}
+    tally = _Tally()
     started = time.perf_counter()
     with SpecsWriter(out, env=data.shapes.env, k=k, source=f"network:{arch}", num_actions=data.shapes.num_actions,
                      num_perceptions=data.shapes.num_perceptions, provenance=meta,
@@ -105,25 +103,38 @@ def infer_specs(
             frames, lengths, actions, percepts = to_device(data, rows, torch_device)
             with torch.no_grad(), autocast(torch_device):
                 prediction = decode(model, frames, lengths, tta, temperatures)
-            exact = exact_demos(prediction, lengths, actions, percepts).view(len(rows), k).cpu()
-            exact_demo_count += int(exact.sum())
-            exact_program_count += int(exact.all(dim=1).sum())
-            for name, counts in calibration_counts(prediction, lengths, actions, percepts).items():
-                for key, values in counts.items():
-                    calibration[name][key] = [a + b for a, b in zip(calibration[name][key], values, strict=True)]
+            tally.add(prediction, lengths, actions, percepts, k)
             for r, program in enumerate(rows):
                 demos, dropped = demo_specs(prediction, r, k)
-                dropped_total += dropped
+                tally.dropped += dropped
                 writer.write(ProgramSpec(data.ids[program], tuple(demos), dropped))
             if progress is not None:
                 progress(int(rows[-1]) + 1, len(data))
     seconds = time.perf_counter() - started
     programs = len(data)
     return {
-        "programs": programs, "demos": programs * k, "dropped_demos": dropped_total,
-        "exact_demo_fraction": exact_demo_count / (programs * k),
-        "exact_program_fraction": exact_program_count / programs,
+        "programs": programs, "demos": programs * k, "dropped_demos": tally.dropped,
+        "exact_demo_fraction": tally.exact_demos / (programs * k),
+        "exact_program_fraction": tally.exact_programs / programs,
         "seconds_per_program": seconds / programs, "arch": arch, "k": k, "split": split, "out": str(out),
         "checkpoint_step": int(state["step"]), "tta": tta, **calibrated,
-        "calibration": {"edges": list(CALIBRATION_EDGES), **calibration},
+        "calibration": {"edges": list(CALIBRATION_EDGES), **tally.calibration},
     }
+
+
+class _Tally:
+    """What the summary counts over the batches: exact demos and programs, dropped demos, and the
+    calibration counts per confidence bin."""
+
+    def __init__(self) -> None:
+        self.exact_demos = self.exact_programs = self.dropped = 0
+        bins = len(CALIBRATION_EDGES) - 1
+        self.calibration = {name: {"tokens": [0] * bins, "correct": [0] * bins} for name in ("action", "perception")}
+
+    def add(self, prediction: Prediction, lengths, actions, percepts, k: int) -> None:
+        exact = exact_demos(prediction, lengths, actions, percepts).view(-1, k).cpu()
+        self.exact_demos += int(exact.sum())
+        self.exact_programs += int(exact.all(dim=1).sum())
+        for name, counts in calibration_counts(prediction, lengths, actions, percepts).items():
+            for key, values in counts.items():
+                self.calibration[name][key] = [a + b for a, b in zip(self.calibration[name][key], values, strict=True)]
