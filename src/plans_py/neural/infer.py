@@ -85,11 +85,7 @@ def infer_specs(
         raise ValueError(f"--calibrate needs a frame-aligned network (aligned or paired); this one is {arch!r}, "
                          "whose greedy decoding gives no per-token distributions to scale")
     model = model_from_checkpoint(checkpoint_file, state, torch_device)
-    temperatures = None
-    if calibrate:
-        with autocast(torch_device):
-            temperatures = fit_temperatures(model, load_split(dataset_dir, "val", k=k, max_len=trained.max_len),
-                                            torch_device, tta)
+    temperatures = _temperatures(model, dataset_dir, k, trained.max_len, torch_device, tta) if calibrate else None
     calibrated = {} if temperatures is None else {"temperatures": temperatures.to_dict()}
     meta = provenance("plans infer", dataset=str(dataset_dir), run=str(run_dir), split=split, k=k,
                       checkpoint_step=int(state["step"]), arch=arch, tta=tta, **calibrated)
@@ -120,6 +116,12 @@ def infer_specs(
         "checkpoint_step": int(state["step"]), "tta": tta, **calibrated,
         "calibration": {"edges": list(CALIBRATION_EDGES), **tally.calibration},
     }
+
+
+def _temperatures(model, dataset_dir: Path, k: int, max_len: int, device: torch.device, tta: str):
+    """One temperature per head, fitted on the val split's first k demos (neural/calibrate.py)."""
+    with autocast(device):
+        return fit_temperatures(model, load_split(dataset_dir, "val", k=k, max_len=max_len), device, tta)
 
 
 class _Tally:
