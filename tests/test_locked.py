@@ -170,7 +170,11 @@ def test_reproduce_tests_a_reused_network_on_its_locked_split(tmp_path, capsys, 
     assert sorted(row["id"] for row in results["programs"]) == sorted(ids)
     assert results["provenance"]["train_from"] == str(run / "dataset")
     assert all(row["in_train"] is not None for row in results["programs"])
-    assert "Test split: **locked**" in (run / "report.md").read_text()
+    report = (run / "report.md").read_text()
+    assert "Test split: **locked**" in report
+    from plans_py.provenance import code_version
+
+    assert f"Solved and evaluated by plans-py `{code_version()}`" in report  # which version ran the locked split
     stages = json.loads((run / "stages.json").read_text())["stages"]
     assert stages["infer seed 0 k=10"]["[locked] seed"] == 7
     # The locked split's settings are frozen with it: another seed is refused, not silently mixed.

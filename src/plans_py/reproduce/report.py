@@ -474,6 +474,21 @@ def _verdict(first: QualityPoint, by_filter: dict[str, QualityPoint]) -> str:
     return text
 
 
+def code_versions(run_dir: Path) -> list[str]:
+    """The code versions (plans_py.provenance) that solved and evaluated the run's cells, sorted: one
+    where the run was made in one go, several where it was resumed or extended by other versions."""
+    found: set[str] = set()
+    for path in sorted(RunLayout(run_dir).results_dir.glob("*.json")):
+        try:
+            made = json.loads(path.read_text())["provenance"]
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        for record in (made, made.get("solutions_provenance") or {}):
+            if isinstance(record.get("code_version"), str):
+                found.add(record["code_version"])
+    return sorted(found)
+
+
 def write_report(config: ExperimentConfig, run_dir: Path, timing: dict[str, Any]) -> Path:
     cells = collect(config, run_dir)
     kept = kept_demos(config, run_dir)
@@ -506,6 +521,10 @@ def write_report(config: ExperimentConfig, run_dir: Path, timing: dict[str, Any]
                   f"{config.locked.seed}, none of whose program strings is in the {'/'.join(config.locked.exclude)} "
                   "split(s) of `dataset/`); the network, the prior and the in-train marks come from `dataset/`. "
                   "A locked split is evaluated once per frozen config (docs/evaluation.md, \"Protocol\").", ""]
+    versions = code_versions(run_dir)
+    if versions:
+        lines += [f"Solved and evaluated by plans-py {', '.join(f'`{v}`' for v in versions)} (the stages' "
+                  "provenance).", ""]
     for k in config.infer_k:
         lines += [f"## Accuracy (%), k = {k}", "", *_accuracy_table(config, cells, k), ""]
     lines += quality_section(config, quality)
