@@ -492,12 +492,29 @@ def code_versions(run_dir: Path) -> list[str]:
 def write_report(config: ExperimentConfig, run_dir: Path, timing: dict[str, Any]) -> Path:
     cells = collect(config, run_dir)
     kept = kept_demos(config, run_dir)
-    calls = longest_calls(config, run_dir)
     quality = quality_points(config, run_dir)
     calibrated = calibration(config, run_dir)
     layout = RunLayout(run_dir)
     write_json_atomic(layout.report_results, results_document(config, cells, kept, quality, calibrated))
-    plots = layout.plots
+    _plot(config, layout.plots, cells, kept, longest_calls(config, run_dir), quality, calibrated)
+    lines = _header(config, run_dir)
+    for k in config.infer_k:
+        lines += [f"## Accuracy (%), k = {k}", "", *_accuracy_table(config, cells, k), ""]
+    lines += quality_section(config, quality)
+    overlap = _overlap_table(cells)
+    if overlap:
+        lines += ["## Test programs also in the train split, and novel ones (%)", "",
+                  "A test program is *in train* when its ground truth's token string is also a program of the "
+                  "train split (a prior or a vote may recall it); programs of the first seed, accuracies "
+                  "mean over seeds of each group's own accuracy (docs/evaluation.md).", "", *overlap, ""]
+    lines += ["## Outcomes (programs, summed over seeds)", "",
+              "From the same results files; `correct` = execution-correct.", "", *_failure_table(cells), ""]
+    lines += _timing_section(config, timing) + _plots_section(config, bool(quality), bool(calibrated))
+    write_text_atomic(layout.report, "\n".join(lines))
+    return layout.report
+
+
+def _plot(config: ExperimentConfig, plots: Path, cells, kept, calls, quality, calibrated) -> None:
     plots.mkdir(exist_ok=True)
     plot_execution_vs_k(config, cells, plots / "execution_vs_k.png")
     plot_histograms(calls, "longest solver call per program (s)", "Longest solver call", plots / "longest_call.png",
@@ -507,7 +524,10 @@ def write_report(config: ExperimentConfig, run_dir: Path, timing: dict[str, Any]
         plot_execution_vs_quality(config, quality, plots / "execution_vs_quality.png")
     if calibrated:
         plot_calibration(config, calibrated, plots / "calibration.png")
-    benchmark = PAPER_BENCHMARK[config.env]
+
+
+def _header(config: ExperimentConfig, run_dir: Path) -> list[str]:
+    """The report's title and what it measured: config, split, seeds, intervals, code versions."""
     lines = [f"# {config.name}: results", "",
              f"Config: `{config.path}` (copied to `config.toml`); environment `{config.env}`; seeds "
              f"{list(config.seeds)}; inference on the `{config.infer_split}` split. Ours are mean ± std over seeds "
@@ -525,20 +545,13 @@ def write_report(config: ExperimentConfig, run_dir: Path, timing: dict[str, Any]
     if versions:
         lines += [f"Solved and evaluated by plans-py {', '.join(f'`{v}`' for v in versions)} (the stages' "
                   "provenance).", ""]
-    for k in config.infer_k:
-        lines += [f"## Accuracy (%), k = {k}", "", *_accuracy_table(config, cells, k), ""]
-    lines += quality_section(config, quality)
-    overlap = _overlap_table(cells)
-    if overlap:
-        lines += ["## Test programs also in the train split, and novel ones (%)", "",
-                  "A test program is *in train* when its ground truth's token string is also a program of the "
-                  "train split (a prior or a vote may recall it); programs of the first seed, accuracies "
-                  "mean over seeds of each group's own accuracy (docs/evaluation.md).", "", *overlap, ""]
-    lines += ["## Outcomes (programs, summed over seeds)", "",
-              "From the same results files; `correct` = execution-correct.", "", *_failure_table(cells), ""]
-    paper_timing = published.TIMING.get(benchmark_environment(benchmark), {})
-    lines += ["## Timing", "", f"From `timing.json`; paper: {published.TIMING_SOURCE}.", "",
-              "| | ours | paper |", "|---|---|---|"]
+    return lines
+
+
+def _timing_section(config: ExperimentConfig, timing: dict[str, Any]) -> list[str]:
+    paper_timing = published.TIMING.get(benchmark_environment(PAPER_BENCHMARK[config.env]), {})
+    lines = ["## Timing", "", f"From `timing.json`; paper: {published.TIMING_SOURCE}.", "",
+             "| | ours | paper |", "|---|---|---|"]
     lines.append(f"| training (per model) | {_fmt_seconds(timing.get('train_s_per_model'))} | "
                  f"{paper_timing.get('training', '-')} |")
     lines.append(f"| inference of specifications, per program | {_fmt_seconds(timing.get('infer_s_per_program'))} | "
@@ -552,19 +565,23 @@ def write_report(config: ExperimentConfig, run_dir: Path, timing: dict[str, Any]
                   "values; the times are that run's): "
                   + "; ".join(f"{name} from `{record['from']}` ({_fmt_seconds(record.get('seconds_there'))})"
                               for name, record in sorted(reused.items())) + "."]
-    lines += ["", "## Plots", "",
-              "![Execution accuracy against k](plots/execution_vs_k.png)", "",
-              "Execution accuracy against the number of observed demonstrations (k = "
-              f"{', '.join(map(str, config.infer_k))}); "
-              + (f"the paper's curves are {published.FIGURE_3_SOURCE}." if has_paper_k_curve(config) else
-                 f"ours only: the paper's k-curve ({published.FIGURE_3_SOURCE}) is of the ViZDoom benchmark, "
-                 "not this one."), "",
-              "![Longest solver call](plots/longest_call.png)", "",
-              "Distribution of the longest solver call per program (from the solutions files).", "",
-              "![Demonstrations kept](plots/kept_demos.png)", "",
-              f"How many of the k = {kept_k(config)} seen demonstrations each filter gave the solver, per outcome "
-              "(from the solutions files' `kept_demos`: the winning filter step's set when solved, the first "
-              "step's set otherwise).", ""]
+    return lines
+
+
+def _plots_section(config: ExperimentConfig, quality: bool, calibrated: bool) -> list[str]:
+    lines = ["", "## Plots", "",
+             "![Execution accuracy against k](plots/execution_vs_k.png)", "",
+             "Execution accuracy against the number of observed demonstrations (k = "
+             f"{', '.join(map(str, config.infer_k))}); "
+             + (f"the paper's curves are {published.FIGURE_3_SOURCE}." if has_paper_k_curve(config) else
+                f"ours only: the paper's k-curve ({published.FIGURE_3_SOURCE}) is of the ViZDoom benchmark, "
+                "not this one."), "",
+             "![Longest solver call](plots/longest_call.png)", "",
+             "Distribution of the longest solver call per program (from the solutions files).", "",
+             "![Demonstrations kept](plots/kept_demos.png)", "",
+             f"How many of the k = {kept_k(config)} seen demonstrations each filter gave the solver, per outcome "
+             "(from the solutions files' `kept_demos`: the winning filter step's set when solved, the first "
+             "step's set otherwise).", ""]
     if quality:
         lines += ["![Execution accuracy against spec quality](plots/execution_vs_quality.png)", "",
                   "Execution accuracy against the fraction of demonstrations exactly right, per filter (the table "
@@ -573,9 +590,7 @@ def write_report(config: ExperimentConfig, run_dir: Path, timing: dict[str, Any]
         lines += ["![Calibration](plots/calibration.png)", "",
                   "Fraction of the specs' tokens that are right (against the dataset's ground truth) per confidence "
                   "bin, from `plans infer`'s summaries; points under the diagonal are overconfident.", ""]
-    report = layout.report
-    write_text_atomic(report, "\n".join(lines))
-    return report
+    return lines
 
 
 def _fmt_seconds(value: float | None) -> str:
