@@ -38,7 +38,6 @@ def reproduce(config_path: Path, run_dir: Path, dry_run: bool, stop_after: str |
     from plans_py.logs import QUIET, verbosity
     from plans_py.reproduce.config import check_demo_counts, load_config
     from plans_py.reproduce.preflight import check_cuda, cuda_stages, disk_check
-    from plans_py.reproduce.reuse import plan_reuse
     from plans_py.reproduce.stages import check_run_dir, clean_incomplete, prepare_run_dir, stages
 
     log = None
@@ -62,28 +61,11 @@ def reproduce(config_path: Path, run_dir: Path, dry_run: bool, stop_after: str |
     check_demo_counts(config, run_dir)
     stage_list = stages(config, run_dir, generate_workers=workers)
     check_run_dir(config, run_dir, stage_list)
-    reuses = {}
-    not_reused = []
-    for other in reuse_from:
-        plan, skipped = plan_reuse(config, run_dir, other, stage_list)
-        for reuse in plan:
-            reuses.setdefault(reuse.stage, (other, reuse))
-        not_reused += [f"not reused from {other}: {line}" for line in skipped]
+    reuses, not_reused = _reuses(config, run_dir, reuse_from, stage_list)
     copied = {name: reuse.source for name, (_, reuse) in reuses.items()}
     needing_cuda = cuda_stages(stage_list, skipped=reuses)
-    cuda_names = {stage.name for stage in needing_cuda}
     if dry_run:
-        for line in not_reused:
-            click.echo(line)
-        for stage in stage_list:
-            state = "done" if stage.complete() else "reuse" if stage.name in reuses else "todo"
-            click.echo(f"{state}  {stage.name}" + (f"  (from {reuses[stage.name][0]})" if stage.name in reuses else "")
-                       + ("  (needs CUDA)" if stage.name in cuda_names else ""))
-        disk, no_room = disk_check(config, run_dir, stage_list, copied)
-        click.echo(disk)
-        check_cuda(config, needing_cuda)
-        if no_room is not None:
-            raise no_room
+        _dry_run(config, run_dir, stage_list, reuses, not_reused, needing_cuda, copied)
         return
     for line in not_reused:
         info(line)
@@ -113,6 +95,39 @@ def reproduce(config_path: Path, run_dir: Path, dry_run: bool, stop_after: str |
         raise
     finally:
         log.close()
+
+
+def _reuses(config, run_dir: Path, reuse_from: tuple[Path, ...], stage_list) -> tuple[dict, list[str]]:
+    """The stages to copy, each from the first OTHER_RUN that has it, and a line per stage not reused."""
+    from plans_py.reproduce.reuse import plan_reuse
+
+    reuses: dict = {}
+    not_reused: list[str] = []
+    for other in reuse_from:
+        plan, skipped = plan_reuse(config, run_dir, other, stage_list)
+        for reuse in plan:
+            reuses.setdefault(reuse.stage, (other, reuse))
+        not_reused += [f"not reused from {other}: {line}" for line in skipped]
+    return reuses, not_reused
+
+
+def _dry_run(config, run_dir: Path, stage_list, reuses: dict, not_reused: list[str], needing_cuda,
+             copied: dict) -> None:
+    """--dry-run: each stage's state, the disk line, and the refusals the real run would make."""
+    from plans_py.reproduce.preflight import check_cuda, disk_check
+
+    cuda_names = {stage.name for stage in needing_cuda}
+    for line in not_reused:
+        click.echo(line)
+    for stage in stage_list:
+        state = "done" if stage.complete() else "reuse" if stage.name in reuses else "todo"
+        click.echo(f"{state}  {stage.name}" + (f"  (from {reuses[stage.name][0]})" if stage.name in reuses else "")
+                   + ("  (needs CUDA)" if stage.name in cuda_names else ""))
+    disk, no_room = disk_check(config, run_dir, stage_list, copied)
+    click.echo(disk)
+    check_cuda(config, needing_cuda)
+    if no_room is not None:
+        raise no_room
 
 
 def _invocation(config_path: Path, run_dir: Path, stop_after: str | None, workers: int,
