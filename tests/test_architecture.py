@@ -155,6 +155,40 @@ def redraw(doc: Path = DOC) -> None:
     doc.write_text(f"{head}{GRAPH_BEGIN}\n{render(package_graph(ROOT), ROOT)}\n{GRAPH_END}{tail}", encoding="utf-8")
 
 
+# A function a newcomer reads in one screen has at most this many lines (def to last line, docstring
+# included). The ones still longer are listed with their length: the list may only shrink.
+MAX_FUNCTION_LINES = 60
+LONGER = {
+    ("neural/train.py", "train"): 104,
+    ("synth/search.py", "_choose"): 75,
+    ("synth/search.py", "solve_program"): 62,
+    ("neural/infer.py", "infer_specs"): 62,
+    ("synth/sketches.py", "nested_ladder"): 61,
+}
+
+
+def function_lengths(root: Path) -> dict[tuple[str, str], int]:
+    """(file relative to `root`, function name) -> lines, for every function longer than the limit."""
+    out = {}
+    for path in sorted(root.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > MAX_FUNCTION_LINES:
+                    out[(path.relative_to(root).as_posix(), node.name)] = lines
+    return out
+
+
+def test_no_function_grows_past_a_screen():
+    long = function_lengths(ROOT)
+    new = {key: lines for key, lines in long.items() if key not in LONGER}
+    assert not new, f"functions over {MAX_FUNCTION_LINES} lines: {new}; split them"
+    grown = {key: (LONGER[key], lines) for key, lines in long.items() if key in LONGER and lines > LONGER[key]}
+    assert not grown, f"listed long functions grew (listed, now): {grown}"
+    shrunk = sorted(key for key in LONGER if key not in long)
+    assert not shrunk, f"{shrunk} now fit in {MAX_FUNCTION_LINES} lines: remove them from LONGER"
+
+
 def test_plans_py_packages_form_a_dag():
     edges = package_graph(ROOT)
     assert {"dsl", "envs", "data"} <= set(edges), "the graph was not built from src/plans_py"
