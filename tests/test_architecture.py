@@ -162,7 +162,6 @@ LONGER = {
     ("neural/train.py", "train"): 104,
     ("synth/search.py", "_choose"): 75,
     ("synth/search.py", "solve_program"): 62,
-    ("neural/infer.py", "infer_specs"): 62,
     ("synth/sketches.py", "nested_ladder"): 61,
 }
 

@@ -35,27 +35,12 @@ def reproduce(config_path: Path, run_dir: Path, dry_run: bool, stop_after: str |
     the generate and train stages are copied from OTHER_RUN where it made them with the same settings.
     Every stage's command, output and time are appended to RUN_DIR/log.txt.
     """
-    from plans_py.logs import QUIET, verbosity
     from plans_py.reproduce.config import check_demo_counts, load_config
     from plans_py.reproduce.preflight import check_cuda, cuda_stages, disk_check
     from plans_py.reproduce.stages import check_run_dir, clean_incomplete, prepare_run_dir, stages
 
-    log = None
-    pending: list[str] = []  # lines said before RUN_DIR/log.txt is open
-
-    def show(line: str) -> None:
-        """A line about the run, not its result: hidden by -q."""
-        if verbosity() != QUIET:
-            click.echo(line)
-
-    def info(line: str) -> None:
-        """A line about the run, shown and kept in RUN_DIR/log.txt."""
-        show(line)
-        if log is None:
-            pending.append(line)
-        else:
-            log.line(line)
-
+    say = _Say()
+    info = say.info
     # Everything that can be checked before a stage runs is checked here, --dry-run included.
     config = load_config(config_path)
     check_demo_counts(config, run_dir)
@@ -86,15 +71,43 @@ def reproduce(config_path: Path, run_dir: Path, dry_run: bool, stop_after: str |
     log = RunLog(layout.log)
     try:
         log.header(_invocation(config_path, run_dir, stop_after, workers, reuse_from))
-        for line in pending:
-            log.line(line)
-        _run(config, layout, stage_list, reuses, stop_after, info, show, log)
+        say.attach(log)
+        _run(config, layout, stage_list, reuses, stop_after, info, say.show, log)
     except BaseException as error:
         # Why the run ended: a failed stage, an error of its own, Ctrl-C or SIGTERM.
         log.line(f"ended: {type(error).__name__}: {error}" if str(error) else f"ended: {type(error).__name__}")
         raise
     finally:
         log.close()
+
+
+class _Say:
+    """Lines about the run: shown unless -q, and kept in RUN_DIR/log.txt once it is open (the lines said
+    before it opens are written to it then)."""
+
+    def __init__(self) -> None:
+        self.log = None
+        self.pending: list[str] = []
+
+    def show(self, line: str) -> None:
+        """A line about the run, not its result: hidden by -q."""
+        from plans_py.logs import QUIET, verbosity
+
+        if verbosity() != QUIET:
+            click.echo(line)
+
+    def info(self, line: str) -> None:
+        """A line about the run, shown and kept in RUN_DIR/log.txt."""
+        self.show(line)
+        if self.log is None:
+            self.pending.append(line)
+        else:
+            self.log.line(line)
+
+    def attach(self, log) -> None:
+        self.log = log
+        for line in self.pending:
+            log.line(line)
 
 
 def _reuses(config, run_dir: Path, reuse_from: tuple[Path, ...], stage_list) -> tuple[dict, list[str]]:
