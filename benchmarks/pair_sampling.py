@@ -21,8 +21,8 @@ from pathlib import Path
 
 import torch
 
-from plans_py.files import write_json_atomic
 from plans_py.neural.train import read_config, train
+from plans_py.runtime.files import write_json_atomic
 
 
 def curve(run_dir: Path) -> list[tuple[int, float, float]]:

@@ -25,9 +25,9 @@ from pathlib import Path
 
 import torch
 
-from plans_py.config_values import ConfigValueError, Table, read_table
-from plans_py.files import write_json_atomic
 from plans_py.neural.train import TrainConfig, train, train_table_values
+from plans_py.runtime.config_values import ConfigValueError, Table, read_table
+from plans_py.runtime.files import write_json_atomic
 
 
 def parse_assignments(text: str, what: str) -> dict:

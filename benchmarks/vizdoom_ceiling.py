@@ -37,8 +37,8 @@ from _split import add_split_arguments, check_ids, parse_args
 from plans_py.data.dataset import Dataset
 from plans_py.envs.vizdoom import DoomGame, DoomInit
 from plans_py.envs.vizdoom_visibility import BUCKETS, EDGE, FAINT, Visibility, token_buckets, visibility
-from plans_py.files import write_json_atomic
 from plans_py.formats.specs import Specs
+from plans_py.runtime.files import write_json_atomic
 
 KINDS = ("ISTHERE", "INTARGET")
 

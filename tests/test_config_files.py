@@ -1,4 +1,4 @@
-"""Configs that compose (plans_py.config_files): `extends` takes a base config's tables, `unset` drops
+"""Configs that compose (plans_py.runtime.config_files): `extends` takes a base config's tables, `unset` drops
 some of its keys, a table overrides key by key; the shipped variants are written that way, and each
 expands to exactly the settings recorded for it."""
 
@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 from tests.test_reproduce import TINY, reproduce
 
-from plans_py.config_files import ConfigFileError, copy_text, expanded_text, parse_toml, read_config_file
-from plans_py.config_values import ConfigValueError, read_table
 from plans_py.reproduce.config import load_config
+from plans_py.runtime.config_files import ConfigFileError, copy_text, expanded_text, parse_toml, read_config_file
+from plans_py.runtime.config_values import ConfigValueError, read_table
 
 ROOT = Path(__file__).resolve().parents[1]
 RECORD = ROOT / "tests" / "data" / "config_contents.json"

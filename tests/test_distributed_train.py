@@ -17,12 +17,12 @@ import pytest
 import torch
 import torch.distributed as dist
 
-from plans_py.config_values import ConfigValueError, Table
 from plans_py.neural.checkpoint import load_checkpoint
 from plans_py.neural.data import load_split
 from plans_py.neural.distributed import DistributedError, GlobalBatchNorm2d, Rank, global_batch_norm, positions
 from plans_py.neural.model import ARCHITECTURES, build_model
 from plans_py.neural.train import TrainConfig, train, train_table_values, training_batch
+from plans_py.runtime.config_values import ConfigValueError, Table
 
 SRC = str(Path(__file__).resolve().parents[1] / "src")
 

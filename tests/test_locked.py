@@ -172,7 +172,7 @@ def test_reproduce_tests_a_reused_network_on_its_locked_split(tmp_path, capsys, 
     assert all(row["in_train"] is not None for row in results["programs"])
     report = (run / "report.md").read_text()
     assert "Test split: **locked**" in report
-    from plans_py.provenance import code_version
+    from plans_py.runtime.provenance import code_version
 
     assert f"Solved and evaluated by plans-py `{code_version()}`" in report  # which version ran the locked split
     stages = json.loads((run / "stages.json").read_text())["stages"]

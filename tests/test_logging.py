@@ -1,4 +1,4 @@
-"""-v / -q on every command (plans_py/logs.py), and RUN_DIR/log.txt of `plans reproduce`: each stage's
+"""-v / -q on every command (plans_py/runtime/logs.py), and RUN_DIR/log.txt of `plans reproduce`: each stage's
 command, output and time, appended across resumes, and named by a failed stage's error line."""
 
 from __future__ import annotations
@@ -12,10 +12,10 @@ from click.testing import CliRunner
 from tests.test_reproduce import in_process
 
 import plans_py.reproduce.stages
-from plans_py import logs
 from plans_py.cli import cli
 from plans_py.reproduce.runlog import RunLog
 from plans_py.reproduce.stages import Stage, StageFailed, plans_command, run_stages
+from plans_py.runtime import logs
 
 # Oracle specs only, one filter: generate, infer, solve, evaluate, report, no network to train.
 ORACLE_ONLY = """
@@ -191,7 +191,7 @@ def test_every_line_is_in_the_file_before_the_log_is_closed(tmp_path):
 
 def test_a_log_that_fails_does_not_block_the_stage(capfd):
     """A child writing more than a pipe holds still finishes when its output can no longer be logged."""
-    from plans_py.processes import run_child
+    from plans_py.runtime.processes import run_child
 
     def broken(stream, text):
         raise OSError("No space left on device")

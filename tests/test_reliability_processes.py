@@ -16,7 +16,7 @@ import pytest
 from plans_py.data.defaults import KarelDatasetConfig
 from plans_py.dsl.vocab import vocabulary
 from plans_py.formats.specs import Specs
-from plans_py.locks import OutputLocked, exclusive_lock, lock_path
+from plans_py.runtime.locks import OutputLocked, exclusive_lock, lock_path
 from plans_py.synth.filtering import FilterConfig
 from plans_py.synth.oracle import oracle_specs
 from plans_py.synth.runner import SolveJob, run_solve, worker_count
@@ -101,7 +101,7 @@ def test_a_second_solve_on_the_same_out_fails_at_once_naming_the_holder(noisy_sp
 
 def test_the_lock_is_released_by_the_kernel_when_its_holder_is_killed(tmp_path):
     out = tmp_path / "x.jsonl"
-    code = (f"from plans_py.locks import exclusive_lock; import time\n"
+    code = (f"from plans_py.runtime.locks import exclusive_lock; import time\n"
             f"with exclusive_lock({str(out)!r}):\n    print('held', flush=True); time.sleep(60)")
     holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, env=ENV)
     try:
@@ -329,7 +329,7 @@ def test_kill_pool_kills_workers_in_the_middle_of_a_task():
     # a worker kill_pool missed would run its task to the end, writing while the caller cleans up.
     import concurrent.futures
 
-    from plans_py.processes import kill_pool, pool_kwargs
+    from plans_py.runtime.processes import kill_pool, pool_kwargs
 
     pool = concurrent.futures.ProcessPoolExecutor(2, **pool_kwargs())
     started = [pool.submit(_sleep, 0) for _ in range(2)]

@@ -72,7 +72,7 @@ def pools(monkeypatch) -> list[int]:
 
 
 def test_cap_workers_is_the_one_rule_with_one_warning_line(capsys):
-    from plans_py.processes import cap_workers
+    from plans_py.runtime.processes import cap_workers
 
     assert cap_workers(1000, 6, 2, work="programs left") == 2
     lines = capsys.readouterr().err.strip().splitlines()
@@ -244,7 +244,7 @@ def test_a_sigterm_dropped_by_a_finaliser_is_sent_again(tmp_path):
     marker = tmp_path / "finalising"
     code = (
         "import sys, time\n"
-        "from plans_py.processes import Terminated, install_signal_handlers\n"
+        "from plans_py.runtime.processes import Terminated, install_signal_handlers\n"
         "install_signal_handlers()\n"
         "class Slow:\n"
         "    def __del__(self):\n"
@@ -391,7 +391,7 @@ def test_the_merge_is_refused_up_front_when_the_disk_cannot_hold_it(tmp_path, mo
 
 
 def test_json_and_text_outputs_on_a_full_disk_name_the_file(tmp_path, monkeypatch):
-    from plans_py.files import write_json_atomic
+    from plans_py.runtime.files import write_json_atomic
 
     def full(self, *args, **kwargs):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
@@ -422,7 +422,7 @@ def test_a_checkpoint_on_a_full_disk_names_the_file(tmp_path, monkeypatch):
 
 
 class _FullDiskOs:
-    """plans_py.files' view of `os` with a disk that takes `room` more bytes of os.write."""
+    """plans_py.runtime.files' view of `os` with a disk that takes `room` more bytes of os.write."""
 
     def __init__(self, room: int) -> None:
         self.write = _failing_after(room, os.write)
@@ -432,8 +432,8 @@ class _FullDiskOs:
 
 
 def test_solutions_on_a_full_disk_stop_solve_with_whole_lines_only(tiny_dataset, tmp_path, monkeypatch):
-    from plans_py import files
     from plans_py.formats.specs import Specs
+    from plans_py.runtime import files
     from plans_py.synth.oracle import oracle_specs
     from plans_py.synth.runner import SolveJob, run_solve
 
@@ -452,8 +452,8 @@ def test_solutions_on_a_full_disk_stop_solve_with_whole_lines_only(tiny_dataset,
 
 
 def test_metrics_on_a_full_disk_stop_training_in_one_line(tiny_dataset, tmp_path, monkeypatch):
-    from plans_py import files
     from plans_py.neural.train import TrainConfig, train
+    from plans_py.runtime import files
 
     monkeypatch.setattr(files, "os", _FullDiskOs(room=0))
     with pytest.raises(OSError) as raised:

@@ -313,8 +313,8 @@ def test_make_reproduce_runs_karel_full_without_a_gpu():
 
 def test_an_interrupted_stage_still_records_its_time(tmp_path, monkeypatch):
     """A training cut by `kill` and resumed reports both parts' time: the cut part is recorded too."""
-    from plans_py.processes import Terminated
     from plans_py.reproduce.stages import Stage, run_stages
+    from plans_py.runtime.processes import Terminated
 
     def cut(command):
         raise Terminated

@@ -171,7 +171,7 @@ def ray_cluster():
     """A Ray instance with 2 CPUs on 127.0.0.1, shared by the tests below; its address."""
     ray = pytest.importorskip("ray", reason="ray is not installed (pip install 'plans-py[ray]')")
     from plans_py.executors.ray_cluster import _descendants
-    from plans_py.processes import kill_when_gone
+    from plans_py.runtime.processes import kill_when_gone
 
     for attempt in (1, 2):
         try:

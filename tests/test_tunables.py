@@ -17,9 +17,9 @@ from pathlib import Path
 import pytest
 
 from plans_py import tunables
-from plans_py.config_files import read_config_file
 from plans_py.dsl import rewrites
 from plans_py.neural import model
+from plans_py.runtime.config_files import read_config_file
 from plans_py.synth import filtering, likelihood, prior, sketches
 from plans_py.tunables import NOT_TUNABLE, TUNABLES, saw_test, table, value
 

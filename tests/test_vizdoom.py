@@ -297,7 +297,7 @@ def test_original_int16_frames_still_read(small_dataset, tmp_path):
 def test_resumed_and_parallel_runs_give_the_same_dataset(game, small_dataset, tmp_path):
     from plans_py.data.dataset import Dataset
     from plans_py.data.vizdoom_dataset import PARTIAL_DIR, _settings, make_shard, shard_name
-    from plans_py.files import write_json_atomic
+    from plans_py.runtime.files import write_json_atomic
 
     out, config = small_dataset
     resumed = tmp_path / "resumed"

@@ -106,8 +106,8 @@ def train(dataset: Path, out: Path, config: Any, progress: Callable[[int, int, d
     `rank` is this process's (neural/distributed.py): only the first rank comes here, the others train
     with `neural.train.train` alone."""
     from plans_py.guards import check_run_dir
-    from plans_py.locks import exclusive_lock
     from plans_py.neural.train import train as run_training
+    from plans_py.runtime.locks import exclusive_lock
 
     check_run_dir(out, dataset)
     with exclusive_lock(out, "run directory"):
@@ -161,7 +161,7 @@ def prior(dataset: Path, out: Path, kind: str | None = None) -> PriorResult:
     from plans_py.formats.prior import holds_prior, write_prior
     from plans_py.guards import OutputError, check_output, dataset_files
     from plans_py.identity import dataset_identity
-    from plans_py.provenance import provenance
+    from plans_py.runtime.provenance import provenance
     from plans_py.synth.prior import DEFAULT_KIND, fit, split_programs
 
     kind = kind or DEFAULT_KIND
@@ -243,7 +243,7 @@ def evaluate(dataset: Path, solutions: Path, out: Path, split: str = "test", tra
 def _evaluate_provenance(dataset, identity, env, split, train_from, solutions, parsed, label, semantic,
                          dataset_check) -> dict:
     from plans_py.identity import dataset_identity
-    from plans_py.provenance import provenance
+    from plans_py.runtime.provenance import provenance
 
     return provenance(
         "plans evaluate", dataset=str(dataset), dataset_identity=identity, env=env, split=split,

@@ -17,7 +17,7 @@ from plans_py.cli.reproduce import reproduce
 from plans_py.cli.show import show
 from plans_py.cli.solve import solve
 from plans_py.cli.train import train
-from plans_py.logs import add_verbosity_options
+from plans_py.runtime.logs import add_verbosity_options
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -41,7 +41,7 @@ def cli() -> None:
     """
     import sys
 
-    from plans_py.logs import log
+    from plans_py.runtime.logs import log
 
     log.debug(f"plans-py {__version__}, Python {sys.version.split()[0]} at {sys.executable}")
 

@@ -7,15 +7,15 @@ from pathlib import Path
 
 import click
 
-from plans_py.config_values import Table, read_table
 from plans_py.data.dataset import DatasetError
+from plans_py.runtime.config_values import Table, read_table
 
 # Errors whose message already tells the user what is wrong and where: shown as one line.
 USER_ERRORS: tuple[type[BaseException], ...] = (DatasetError, ValueError, FileNotFoundError, OSError)
 
 
 def run_cli(group: click.Group) -> None:
-    from plans_py.processes import Terminated, install_signal_handlers
+    from plans_py.runtime.processes import Terminated, install_signal_handlers
 
     # SIGTERM unwinds like Ctrl-C (children killed, outputs valid), and SIGINT works even when a shell
     # script started us in the background with SIGINT ignored.
@@ -36,7 +36,7 @@ def run_cli(group: click.Group) -> None:
         click.echo("Interrupted (re-run the same command to continue where it stopped).", err=True)
         sys.exit(130)
     except USER_ERRORS as error:
-        from plans_py.logs import VERBOSE, verbosity
+        from plans_py.runtime.logs import VERBOSE, verbosity
 
         if verbosity() == VERBOSE:  # -v: where it was raised, above the one line
             import traceback
@@ -52,7 +52,7 @@ class Progress:
     def __init__(self, total: int, description: str) -> None:
         from tqdm import tqdm
 
-        from plans_py.logs import progress_hidden
+        from plans_py.runtime.logs import progress_hidden
 
         self.bar = tqdm(total=total, desc=description, unit="prog", dynamic_ncols=True, file=sys.stderr,
                         disable=progress_hidden())
@@ -95,7 +95,7 @@ class FiniteFloat(click.ParamType):
 
 def check_device_option(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
     """--device: refused at once when torch could not use it, instead of a traceback after loading data."""
-    from plans_py.config_values import check_device
+    from plans_py.runtime.config_values import check_device
 
     if value is not None and (expected := check_device(value)) is not None:
         raise click.BadParameter(f"{value!r}: expected {expected}", ctx, param)

@@ -119,7 +119,7 @@ class _bar:
 
             from tqdm import tqdm
 
-            from plans_py.logs import progress_hidden
+            from plans_py.runtime.logs import progress_hidden
 
             self.bar = tqdm(total=total, desc="infer", unit="prog", file=sys.stderr, dynamic_ncols=True,
                             disable=progress_hidden())

@@ -91,7 +91,7 @@ class _Say:
 
     def show(self, line: str) -> None:
         """A line about the run, not its result: hidden by -q."""
-        from plans_py.logs import QUIET, verbosity
+        from plans_py.runtime.logs import QUIET, verbosity
 
         if verbosity() != QUIET:
             click.echo(line)
@@ -146,7 +146,7 @@ def _dry_run(config, run_dir: Path, stage_list, reuses: dict, not_reused: list[s
 def _invocation(config_path: Path, run_dir: Path, stop_after: str | None, workers: int,
                 reuse_from: tuple[Path, ...]) -> list[str]:
     """The arguments of this `plans reproduce` as a user would type them (the log's header line)."""
-    from plans_py.logs import child_flags
+    from plans_py.runtime.logs import child_flags
 
     argv = [*child_flags(), "reproduce", "--config", str(config_path), "--out", str(run_dir), "--workers", str(workers)]
     argv += ["--stop-after", stop_after] if stop_after is not None else []
@@ -157,11 +157,11 @@ def _invocation(config_path: Path, run_dir: Path, stop_after: str | None, worker
 
 def _run(config, layout, stage_list, reuses, stop_after, info, show, log) -> None:
     """The stages after the checks, ending in the report."""
-    from plans_py.files import write_json_atomic
     from plans_py.reproduce.report import summary_table, write_report
     from plans_py.reproduce.reuse import copy_output, source_seconds
     from plans_py.reproduce.stages import run_stages
     from plans_py.reproduce.timing import derived_timing, load_timing, record_stage
+    from plans_py.runtime.files import write_json_atomic
 
     run_dir = layout.root
     timing = load_timing(layout)

@@ -63,7 +63,7 @@ def show(dataset_dir: Path, program_id: str, demo_index: int, unseen: bool, out:
                 click.echo(f"state {t}:\n{env.describe_observation(state)}")
             return
         from plans_py.envs.karel_render import demo_labels, render_strip, save_gif
-        from plans_py.files import atomic_path
+        from plans_py.runtime.files import atomic_path
 
         frames = [env.render_observation(state) for state in states]
         labels = []

@@ -9,7 +9,7 @@ import click
 
 from plans_py.cli.common import FiniteFloat, Progress
 from plans_py.cli.executor_options import executor_options
-from plans_py.logs import log
+from plans_py.runtime.logs import log
 from plans_py.synth.choice import CHOICES
 from plans_py.synth.filtering import ACTION_THRESHOLD, FILTER_MODES, PERCEPTION_THRESHOLD, FilterConfig
 from plans_py.synth.runner import BACKENDS

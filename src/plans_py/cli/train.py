@@ -51,7 +51,7 @@ def train(dataset_dir: Path, run_dir: Path, config_file: Path | None, arch: str 
     if rank is not None and not rank.is_first:
         run_training(dataset_dir, run_dir, config, rank=rank)
         return
-    from plans_py.logs import progress_hidden, say
+    from plans_py.runtime.logs import progress_hidden, say
 
     bar = tqdm(total=config.steps, desc=f"train {config.arch}", unit="step", dynamic_ncols=True,
                disable=progress_hidden())

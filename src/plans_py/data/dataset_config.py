@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from plans_py.config_values import ConfigValueError, Table, expect_choice, expect_int
 from plans_py.data.defaults import KarelDatasetConfig, VizdoomDatasetConfig
+from plans_py.runtime.config_values import ConfigValueError, Table, expect_choice, expect_int
 
 KAREL_KEYS = ("env", "num_train", "num_test", "num_val", "seed")
 VIZDOOM_KEYS = ("env", "variant", "num_k", "num_train", "num_test", "num_val", "seed", "max_demo_length",

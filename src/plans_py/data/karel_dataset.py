@@ -53,11 +53,11 @@ from plans_py.dsl.syntax import parse, to_ids
 from plans_py.dsl.vocab import KAREL
 from plans_py.envs.karel import rollout_tensors
 from plans_py.executors import LOCAL, ExecutorSpec, Work, open_executor
-from plans_py.files import atomic_hdf5, atomic_path, write_json_atomic
 from plans_py.formats.dataset import DATA_FILE, GENERATION_INFO, write_generation_info
-from plans_py.locks import exclusive_lock
-from plans_py.processes import kill_pool, pool_kwargs, signals_deferred
-from plans_py.provenance import provenance
+from plans_py.runtime.files import atomic_hdf5, atomic_path, write_json_atomic
+from plans_py.runtime.locks import exclusive_lock
+from plans_py.runtime.processes import kill_pool, pool_kwargs, signals_deferred
+from plans_py.runtime.provenance import provenance
 
 SHARD_SIZE = 500
 # Candidate programs per parallel shard (about 1 in 8 is accepted, so ~100 programs): small, so that
@@ -188,7 +188,7 @@ def generate_dataset(
     (default: workers > 1) picks the parallel mode's per-shard streams; asking for it with one
     worker measures that mode's scaling (benchmarks/generate.py). `executor` says where the parallel
     mode's shards run (plans_py/executors); the bit-exact mode is one stream, drawn in this process, so
-    it has no executor but this one. The whole run holds the lock of `out_dir` (plans_py/locks.py): a
+    it has no executor but this one. The whole run holds the lock of `out_dir` (plans_py/runtime/locks.py): a
     second writer fails at once, naming the process that holds it.
     """
     if independent_shards is None:
@@ -300,7 +300,7 @@ def _run_sequential(partial: Path, config: KarelDatasetConfig, checkpoint: dict,
             progress(programs)
 
     batch: list[GeneratedProgram] = []
-    # The writer dies with this process, even on SIGKILL (plans_py/processes.py).
+    # The writer dies with this process, even on SIGKILL (plans_py/runtime/processes.py).
     writer = concurrent.futures.ProcessPoolExecutor(1, **pool_kwargs())
     try:
         for program in generate(config, streams, codes, start_index=done):

@@ -15,8 +15,8 @@ from typing import Any
 
 import h5py
 
-from plans_py.files import atomic_hdf5
 from plans_py.formats.dataset import DATA_FILE, GENERATION_INFO, write_data_info, write_ids
+from plans_py.runtime.files import atomic_hdf5
 
 PARTIAL_DIR = ".partial"
 # Frames are large and repetitive; gzip 4 with byte shuffling is the size / speed compromise.

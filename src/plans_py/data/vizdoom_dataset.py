@@ -53,10 +53,10 @@ from plans_py.dsl.syntax import parse, to_ids
 from plans_py.dsl.vocab import VIZDOOM
 from plans_py.envs.vizdoom import FRAME_SIZE, POSITION_KEYS, SPAWNED_CLASSES, Rollout
 from plans_py.executors import LOCAL, ExecutorSpec, Work, open_executor
-from plans_py.files import atomic_hdf5, write_json_atomic
 from plans_py.formats.dataset import DATA_FILE, GENERATION_INFO, write_generation_info
-from plans_py.locks import exclusive_lock
-from plans_py.provenance import provenance
+from plans_py.runtime.files import atomic_hdf5, write_json_atomic
+from plans_py.runtime.locks import exclusive_lock
+from plans_py.runtime.provenance import provenance
 
 SHARD_SIZE = 10
 SETTINGS = "settings.json"
@@ -196,7 +196,7 @@ def generate_dataset(
     `workers` shard makers run (plans_py/executors): the dataset is the same for any. Programs whose
     string is in `exclude` (data/exclusion.py: a locked split) are dropped at the merge, as repeats are,
     so that the shards stay a function of (seed, shard). The whole run holds the lock of `out_dir`
-    (plans_py/locks.py): a second writer fails at once, naming the process holding it.
+    (plans_py/runtime/locks.py): a second writer fails at once, naming the process holding it.
     """
     with exclusive_lock(out_dir, "dataset directory"):
         return _generate(Path(out_dir), config, workers, progress, executor, exclude)
@@ -268,7 +268,7 @@ def _make_shards(partial: Path, config: VizdoomDatasetConfig, shards: list[int],
                  executor: ExecutorSpec = LOCAL):
     # Local workers are fresh ('spawn') processes: a forked worker would inherit this process's engine
     # handle and drive the same engine as its siblings. Workers die with this process, even on SIGKILL
-    # (plans_py/processes.py); each closes its engine on the way out, and an engine left by a SIGKILLed
+    # (plans_py/runtime/processes.py); each closes its engine on the way out, and an engine left by a SIGKILLed
     # worker loses its pipes to it. One local worker is this process itself.
     context = multiprocessing.get_context("spawn")
     with open_executor(executor, workers, mp_context=context, work=Work(len(shards), "shards left to make")) as pool:

@@ -30,7 +30,7 @@ import numpy as np
 
 from plans_py.dsl.vocab import VIZDOOM
 from plans_py.envs.vizdoom_map import MAX_PER_CLASS, PLAYER_SCRIPT, SPAWN_SCRIPTS, map_path
-from plans_py.processes import child_pids, kill_when_gone
+from plans_py.runtime.processes import child_pids, kill_when_gone
 
 # -- the room and the initial-state sampler (`vizdoom_env.py`) ----------------------------------------
 

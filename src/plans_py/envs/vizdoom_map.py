@@ -29,7 +29,7 @@ import os
 import struct
 from pathlib import Path
 
-from plans_py.files import atomic_path
+from plans_py.runtime.files import atomic_path
 
 # -- the room (`vizdoom_env/asset/scenarios/doom_state.wad`) ---------------------------------------------
 

@@ -8,11 +8,11 @@ appended) stays in the caller, in this process, so the output files are the same
 and any number of workers.
 
 * `local` (executors/local.py): a process pool on this machine, or this process itself for one
-  worker; the workers die with this process (plans_py/processes.py).
+  worker; the workers die with this process (plans_py/runtime/processes.py).
 * `ray` (executors/ray_cluster.py): one Ray actor per worker, on a cluster (`address`) or on a Ray
   instance started here for the run. Needs the optional `ray` package (`pip install 'plans-py[ray]'`).
 
-The guarantees are those of plans_py/processes.py: an interrupted or failed run (Ctrl-C, SIGTERM, an
+The guarantees are those of plans_py/runtime/processes.py: an interrupted or failed run (Ctrl-C, SIGTERM, an
 exception, or a caller that stops early) cancels what is queued and kills its workers, and what it has
 written stays valid for a resume. docs/scaleout.md has the measured costs and how to start a cluster.
 """
@@ -81,7 +81,7 @@ class Executor(Protocol):
 @dataclass(frozen=True)
 class Work:
     """How much work an executor is opened for, so that it starts no more workers than can have some
-    (plans_py.processes.cap_workers): `left` pieces (None: not known), described as `what`."""
+    (plans_py.runtime.processes.cap_workers): `left` pieces (None: not known), described as `what`."""
 
     left: int | None = None
     what: str = "pieces of work left"

@@ -1,6 +1,6 @@
 """The `local` executor: a process pool on this machine, or this process itself for one worker.
 
-The pool's workers die with this process, even on SIGKILL (plans_py/processes.py). Items are submitted
+The pool's workers die with this process, even on SIGKILL (plans_py/runtime/processes.py). Items are submitted
 lazily, at most two per worker ahead, so that an endless stream of items (Karel's candidate blocks)
 works and a caller that has what it needs wastes at most that much work.
 """
@@ -13,7 +13,7 @@ from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from plans_py.executors import UNKNOWN_WORK, Work
-from plans_py.processes import cap_workers, kill_pool, pool_kwargs, signals_deferred, usable_cpus
+from plans_py.runtime.processes import cap_workers, kill_pool, pool_kwargs, signals_deferred, usable_cpus
 
 IN_FLIGHT_PER_WORKER = 2  # one running, one queued: a worker never waits for this process to hand it work
 

@@ -10,7 +10,7 @@ Functions and items travel by pickle, and results come back the same way; files 
 every node mounts at the same path, and plans-py must be installed on every node (docs/scaleout.md).
 
 Where nothing else is said, every process stays tied to this one: a Ray instance started here is shut
-down at the end, and a reaper (plans_py/processes.py) kills its processes if this process is killed
+down at the end, and a reaper (plans_py/runtime/processes.py) kills its processes if this process is killed
 (Ray's head processes die with it by themselves, but its dashboard and runtime-env agents do not). On
 a cluster the actors are owned by this process, so Ray ends them when it goes, however it ended.
 """
@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from plans_py.executors import UNKNOWN_WORK, ExecutorError, ExecutorSpec, Work
-from plans_py.processes import cap_workers, kill_when_gone
+from plans_py.runtime.processes import cap_workers, kill_when_gone
 
 IN_FLIGHT_PER_ACTOR = 2  # one running, one queued: an actor never waits for the driver to hand it work
 WAIT_S = 1.0  # how long one wait for results blocks, so that Ctrl-C and SIGTERM are seen at once

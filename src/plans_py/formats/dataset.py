@@ -22,8 +22,8 @@ from typing import Any
 
 import h5py
 
-from plans_py.files import write_json_atomic, write_text_atomic
 from plans_py.formats.json_files import check_version, read_json_object
+from plans_py.runtime.files import write_json_atomic, write_text_atomic
 
 SCHEMA = "plans-dataset/1"
 DATA_FILE = "data.hdf5"

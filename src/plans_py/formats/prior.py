@@ -26,8 +26,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from plans_py.files import write_json_atomic
 from plans_py.formats.json_files import read_json_object
+from plans_py.runtime.files import write_json_atomic
 
 FORMAT = "plans-prior/1"
 CONTEXT_SEPARATOR = "|"

@@ -14,8 +14,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from plans_py.files import write_json_atomic
 from plans_py.formats.json_files import check_version, read_json_object
+from plans_py.runtime.files import write_json_atomic
 
 SCHEMA = "plans-results/1"
 KEYS = ("provenance", "summary", "programs")

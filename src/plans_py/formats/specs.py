@@ -45,9 +45,9 @@ import h5py
 import numpy as np
 
 from plans_py.dsl.vocab import VOCABULARIES
-from plans_py.files import AtomicHDF5, write_json_atomic
 from plans_py.formats.hdf5_reading import reading
 from plans_py.formats.json_files import check_version, read_json_object
+from plans_py.runtime.files import AtomicHDF5, write_json_atomic
 
 FORMAT = "plans-specs/1"
 SUMMARY_FORMAT = "plans-specs-summary/1"

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import torch
 
-from plans_py.files import atomic_path
 from plans_py.neural.data import Shapes
 from plans_py.neural.model import ARCHITECTURES
+from plans_py.runtime.files import atomic_path
 
 CHECKPOINT = "checkpoint.pt"
 CONFIG = "config.json"

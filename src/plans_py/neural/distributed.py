@@ -35,7 +35,7 @@ from torch import nn
 
 from plans_py.data.loader import IGNORE
 from plans_py.neural.model import Losses, Targets
-from plans_py.processes import die_with_parent
+from plans_py.runtime.processes import die_with_parent
 
 
 class DistributedError(ValueError):

@@ -25,7 +25,7 @@ from plans_py.neural.metrics import CALIBRATION_EDGES, calibration_counts, exact
 from plans_py.neural.model import Prediction, build_model
 from plans_py.neural.train import autocast, resolve_device, to_device
 from plans_py.neural.tta import check_tta, decode
-from plans_py.provenance import provenance
+from plans_py.runtime.provenance import provenance
 
 
 def model_from_checkpoint(path: Path, state: dict, device: torch.device) -> torch.nn.Module:

@@ -18,9 +18,9 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from plans_py.files import write_json_atomic
 from plans_py.identity import dataset_identity, file_sha256
 from plans_py.neural.checkpoint import CHECKPOINT, CONFIG, CheckpointError, load_checkpoint, save_checkpoint
+from plans_py.runtime.files import write_json_atomic
 
 MANIFEST = "manifest.json"
 QUALITY_KEYS = ("exact_demo_fraction", "exact_program_fraction", "programs", "demos")

@@ -24,20 +24,6 @@ import numpy as np
 import torch
 from torch import nn
 
-from plans_py.config_values import (
-    ConfigValueError,
-    Table,
-    check_device,
-    check_keys,
-    expect_bool,
-    expect_choice,
-    expect_device,
-    expect_float,
-    expect_int,
-    is_int,
-    read_table,
-)
-from plans_py.files import AppendFile, write_json_atomic, write_text_atomic
 from plans_py.identity import dataset_identity
 from plans_py.neural.augment import AUGMENTATIONS, augment, check_augmentation
 from plans_py.neural.average import averaged_state, start_average, update_average
@@ -59,7 +45,21 @@ from plans_py.neural.keep import keep_steps as fraction_steps
 from plans_py.neural.metrics import exact_demos, token_accuracies
 from plans_py.neural.model import ARCHITECTURES, Losses, Targets, build_model
 from plans_py.neural.pairs import FramePairs, load_pairs
-from plans_py.provenance import provenance
+from plans_py.runtime.config_values import (
+    ConfigValueError,
+    Table,
+    check_device,
+    check_keys,
+    expect_bool,
+    expect_choice,
+    expect_device,
+    expect_float,
+    expect_int,
+    is_int,
+    read_table,
+)
+from plans_py.runtime.files import AppendFile, write_json_atomic, write_text_atomic
+from plans_py.runtime.provenance import provenance
 
 if TYPE_CHECKING:
     from plans_py.neural.distributed import Rank

@@ -10,7 +10,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from plans_py.config_values import (
+from plans_py.data.dataset_config import dataset_config, num_seen_demos
+from plans_py.envs import benchmark_environment
+from plans_py.executors import KINDS as EXECUTORS
+from plans_py.executors import LOCAL, ExecutorError, ExecutorSpec
+from plans_py.formats.dataset import DATA_FILE, GENERATION_INFO
+from plans_py.formats.run_layout import RunLayout
+from plans_py.runtime.config_values import (
     ConfigValueError,
     Table,
     expect_bool,
@@ -24,12 +30,6 @@ from plans_py.config_values import (
     read_toml,
     table_of,
 )
-from plans_py.data.dataset_config import dataset_config, num_seen_demos
-from plans_py.envs import benchmark_environment
-from plans_py.executors import KINDS as EXECUTORS
-from plans_py.executors import LOCAL, ExecutorError, ExecutorSpec
-from plans_py.formats.dataset import DATA_FILE, GENERATION_INFO
-from plans_py.formats.run_layout import RunLayout
 from plans_py.synth import likelihood
 from plans_py.synth.choice import CHOICES, NEEDS_LIKELIHOOD
 from plans_py.synth.filtering import FILTER_MODES

@@ -29,9 +29,9 @@ from typing import Any
 
 from plans_py.evaluate.intervals import METRICS, cell_intervals, has_metric, row_outcome
 from plans_py.evaluate.metrics import overlap_cell
-from plans_py.files import atomic_path
 from plans_py.formats.results import read_results
 from plans_py.formats.run_layout import RunLayout
+from plans_py.runtime.files import atomic_path
 
 OUTCOME_KEYS = ("id", "outcome", "execution", "program", "sequence", "semantic", "in_train")
 

@@ -8,9 +8,9 @@ import shutil
 from collections.abc import Collection, Mapping
 from pathlib import Path
 
-from plans_py.config_values import table_of
 from plans_py.reproduce.config import ConfigError, ExperimentConfig
 from plans_py.reproduce.stages import Stage
+from plans_py.runtime.config_values import table_of
 
 # Mean states per demonstration (the initial one included) of the datasets `plans generate` makes,
 # measured on its own outputs: Karel 9.18 over the first 2,000 programs (docs/datasets.md); ViZDoom

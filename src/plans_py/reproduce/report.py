@@ -19,12 +19,12 @@ from typing import Any
 from plans_py.envs import benchmark_environment
 from plans_py.evaluate import intervals, published
 from plans_py.evaluate.metrics import OVERLAP_METRICS, overlap_cell
-from plans_py.files import write_json_atomic, write_text_atomic
 from plans_py.formats.results import read_results
 from plans_py.formats.run_layout import RunLayout
 from plans_py.formats.specs import read_summary
 from plans_py.reproduce.config import ExperimentConfig
 from plans_py.reproduce.stages import SolveRun, quality_runs, solve_runs
+from plans_py.runtime.files import write_json_atomic, write_text_atomic
 
 METRICS = ("execution", "program", "sequence", "semantic")
 PAPER_BENCHMARK = {"karel": "karel", "vizdoom": "vizdoom", "vizdoom-ifelse": "vizdoom-ifelse"}
@@ -475,7 +475,7 @@ def _verdict(first: QualityPoint, by_filter: dict[str, QualityPoint]) -> str:
 
 
 def code_versions(run_dir: Path) -> list[str]:
-    """The code versions (plans_py.provenance) that solved and evaluated the run's cells, sorted: one
+    """The code versions (plans_py.runtime.provenance) that solved and evaluated the run's cells, sorted: one
     where the run was made in one go, several where it was resumed or extended by other versions."""
     found: set[str] = set()
     for path in sorted(RunLayout(run_dir).results_dir.glob("*.json")):

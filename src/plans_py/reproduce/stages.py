@@ -15,13 +15,13 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from plans_py.config_files import copy_text
-from plans_py.files import write_json_atomic, write_text_atomic
 from plans_py.formats.run_layout import RunLayout
 from plans_py.formats.solutions import meta_path
-from plans_py.processes import cap_workers, run_child, usable_cpus
 from plans_py.reproduce.config import ConfigError, ExperimentConfig
 from plans_py.reproduce.runlog import RunLog
+from plans_py.runtime.config_files import copy_text
+from plans_py.runtime.files import write_json_atomic, write_text_atomic
+from plans_py.runtime.processes import cap_workers, run_child, usable_cpus
 from plans_py.synth.choice import NEEDS_PRIOR
 from plans_py.synth.sketches import profile as get_profile
 
@@ -399,7 +399,7 @@ def run_stages(
     time, `fresh` where the stage had no output to resume when it started (so time recorded for it
     before went to an output that is gone: this run's time replaces it). With `log` (RUN_DIR/log.txt),
     each stage's command, output, start, seconds and exit code are appended to it as they come."""
-    from plans_py import logs
+    from plans_py.runtime import logs
 
     def say(line: str) -> None:
         echo(line)
@@ -419,7 +419,7 @@ def run_stages(
         started, start = time.strftime("%Y-%m-%d %H:%M:%S"), time.perf_counter()
         returncode: int | None = None
         # The stage dies with this process (even on SIGKILL); interrupted or terminated, it is sent
-        # SIGTERM so that it stops its own workers in order (plans_py/processes.py).
+        # SIGTERM so that it stops its own workers in order (plans_py/runtime/processes.py).
         try:
             returncode = run_child(command) if log is None else run_child(command, output=log.output)
         finally:

@@ -8,12 +8,12 @@ import json
 import time
 from typing import Any
 
-from plans_py.files import write_json_atomic
 from plans_py.formats.results import read_results
 from plans_py.formats.run_layout import RunLayout
 from plans_py.formats.specs import read_summary
 from plans_py.reproduce.config import ExperimentConfig
 from plans_py.reproduce.stages import solve_runs
+from plans_py.runtime.files import write_json_atomic
 
 
 def load_timing(layout: RunLayout) -> dict[str, Any]:

@@ -14,8 +14,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from plans_py.files import write_text_atomic
 from plans_py.formats.specs import ProgramSpec
+from plans_py.runtime.files import write_text_atomic
 from plans_py.synth.backend import Query, make_demos
 from plans_py.synth.filtering import FilterConfig, filter_steps
 from plans_py.synth.rosette_backend import WORKER, encode_query

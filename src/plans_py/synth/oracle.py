@@ -17,7 +17,7 @@ import numpy as np
 from plans_py.data.dataset import Dataset
 from plans_py.formats.specs import DemoSpec, ProgramSpec, SpecsWriter, exact_demo_spec
 from plans_py.identity import dataset_identity
-from plans_py.provenance import provenance
+from plans_py.runtime.provenance import provenance
 
 # Confidence ranges of noisy specs: [low, high). Corrupted actions stay below the action threshold
 # (0.98) and corrupted perceptions below the static perception threshold (0.9); clean tokens are

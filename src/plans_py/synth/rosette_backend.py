@@ -32,7 +32,7 @@ from pathlib import Path
 
 import sexpdata
 
-from plans_py.processes import child_preexec, launcher_script
+from plans_py.runtime.processes import child_preexec, launcher_script
 from plans_py.synth.backend import PREPROCESSING, Candidates, Demo, Opening, Outcome, Query
 from plans_py.synth.sketches import (
     Actions,
@@ -299,7 +299,7 @@ class _Worker:
     It runs in a session of its own, so that racket and the z3 it starts are one process group that
     kill() ends at once. Both die with this process even when it is SIGKILLed: racket through the
     parent-death signal set in preexec_fn, z3 (which Rosette starts) through a launcher script that
-    sets it too (plans_py/processes.py)."""
+    sets it too (plans_py/runtime/processes.py)."""
 
     def __init__(self, racket: str, z3: str | None, launcher: str | None = None, script: Path = WORKER,
                  tactic: str | None = None) -> None:

@@ -14,14 +14,14 @@ from pathlib import Path
 
 from plans_py.dsl.vocab import vocabulary
 from plans_py.executors import LOCAL, ExecutorSpec, Work, open_executor
-from plans_py.files import AppendFile, write_json_atomic
 from plans_py.formats.solutions import CHOICE_KEYS, RESULT_KEYS, record_line
 from plans_py.formats.specs import Specs
 from plans_py.guards import KINDS, check_output, complete_lines_are_records, file_kind, same_path
 from plans_py.identity import file_sha256
-from plans_py.locks import exclusive_lock
-from plans_py.processes import cap_workers, usable_cpus
-from plans_py.provenance import provenance
+from plans_py.runtime.files import AppendFile, write_json_atomic
+from plans_py.runtime.locks import exclusive_lock
+from plans_py.runtime.processes import cap_workers, usable_cpus
+from plans_py.runtime.provenance import provenance
 from plans_py.synth import likelihood
 from plans_py.synth.backend import Backend
 from plans_py.synth.choice import CHOICES, NEEDS_LIKELIHOOD, NEEDS_PRIOR

@@ -10,7 +10,7 @@ its keys, and every table of this file overrides the base's key by key (docs/rep
 A base may extend another; a cycle, a base that cannot be found, or an `unset` key the base does not set
 is an error naming the file. What the stages read is the expanded config: `plans reproduce` copies it,
 expanded, into RUN_DIR/config.toml (`expanded_text`), so a run directory never depends on files
-outside it. Values stay as TOML gives them; plans_py.config_values checks them afterwards.
+outside it. Values stay as TOML gives them; plans_py.runtime.config_values checks them afterwards.
 """
 
 from __future__ import annotations
@@ -99,7 +99,7 @@ def copy_text(path: str | Path) -> str:
 def expanded_text(path: str | Path) -> str:
     """The expanded config as TOML text, with a first line saying where it came from."""
     tables = read_config_file(path)
-    lines = [f"# {path}, with its `extends` chain expanded (plans_py.config_files)", ""]
+    lines = [f"# {path}, with its `extends` chain expanded (plans_py.runtime.config_files)", ""]
     for name, table in tables.items():
         lines.append(f"[{name}]")
         lines += [f"{_key(key)} = {_value(value)}" for key, value in table.items()]

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from plans_py.config_files import ConfigFileError, read_config_file
+from plans_py.runtime.config_files import ConfigFileError, read_config_file
 
 _MISSING: Any = object()
 
@@ -37,7 +37,7 @@ class Table:
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """The config at `path`, its `extends` chain expanded (plans_py.config_files)."""
+    """The config at `path`, its `extends` chain expanded (plans_py.runtime.config_files)."""
     try:
         return read_config_file(path)
     except ConfigFileError as error:

@@ -99,7 +99,7 @@ def _chosen(verbose: bool, quiet: bool) -> int | None:
 def _option_callback(name: str) -> Callable[[click.Context, click.Parameter, bool], None]:
     def callback(ctx: click.Context, param: click.Parameter, value: bool) -> None:
         # ctx.meta is shared by the group's and the command's contexts: one entry per context.
-        chosen = ctx.meta.setdefault(("plans_py.logs", id(ctx)), {})
+        chosen = ctx.meta.setdefault(("plans_py.runtime.logs", id(ctx)), {})
         chosen[name] = value
         if "verbose" in chosen and "quiet" in chosen:
             level = _chosen(chosen["verbose"], chosen["quiet"])

@@ -16,7 +16,7 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
-from plans_py.files import WriteFailed
+from plans_py.runtime.files import WriteFailed
 
 
 class OutputLocked(ValueError):
