@@ -79,30 +79,3 @@ def test_calibrate_is_refused_for_oracle_specs(tiny_dataset, tmp_path):
     result = CliRunner().invoke(cli, ["infer", str(tiny_dataset), "--oracle", "--calibrate", "--out",
                                       str(tmp_path / "o.h5")])
     assert result.exit_code == 2 and "--calibrate is for a network's specs only" in result.output
-
-
-def test_reproduce_passes_calibrate_to_the_network_stages_only(tmp_path):
-    from plans_py.reproduce.config import ConfigError, load_config
-    from plans_py.reproduce.stages import stages
-
-    text = (
-        '[experiment]\nenv = "vizdoom"\nseeds = [0]\n[dataset]\nenv = "vizdoom"\nnum_train = 4\nnum_test = 2\n'
-        'num_val = 2\n[train]\narch = "paired"\nsteps = 2\n[infer]\nk = [25]\ncalibrate = true\n[solve]\n'
-        'filters = ["none"]\n'
-    )
-    path = tmp_path / "calibrate.toml"
-    path.write_text(text)
-    listed = {s.name: s for s in stages(load_config(path), tmp_path / "run")}
-    network = listed["infer seed 0 k=25"]
-    assert "--calibrate" in network.command and network.settings["[infer] calibrate"] is True
-    assert "--calibrate" not in listed["infer oracle k=25"].command
-    # Without the key, the settings are those of runs made before it existed.
-    path.write_text(text.replace("calibrate = true\n", ""))
-    untouched = {s.name: s for s in stages(load_config(path), tmp_path / "run")}["infer seed 0 k=25"]
-    assert "[infer] calibrate" not in untouched.settings and "--calibrate" not in untouched.command
-    path.write_text(text.replace('arch = "paired"', 'arch = "plans"'))
-    with pytest.raises(ConfigError, match=r"\[infer\] calibrate: temperatures are fitted for a frame-aligned"):
-        load_config(path)
-    path.write_text(text.replace("calibrate = true", 'calibrate = "yes"'))
-    with pytest.raises(ConfigError, match="calibrate"):
-        load_config(path)

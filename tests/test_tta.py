@@ -87,27 +87,37 @@ def test_what_cannot_be_read_twice_is_refused():
         check_tta("flip", "vizdoom", "aligned")
 
 
-def test_reproduce_passes_tta_to_the_network_stages_only(tmp_path):
+@pytest.mark.parametrize("line, flags, key, value, refused", [
+    ('tta = "mirror"', ("--tta", "mirror"), "[infer] tta", "mirror",
+     r"\[infer\] tta: tta 'mirror' needs a frame-aligned"),
+    ("calibrate = true", ("--calibrate",), "[infer] calibrate", True,
+     r"\[infer\] calibrate: temperatures are fitted for a frame-aligned"),
+], ids=["tta", "calibrate"])
+def test_reproduce_passes_a_reading_option_to_the_network_stages_only(tmp_path, line, flags, key, value, refused):
+    """[infer] tta and calibrate change how the network reads the demos: they reach the network's infer
+    stages (and the solves of their specs) as flags and recorded settings, never the oracle's."""
     from plans_py.reproduce.config import ConfigError, load_config
     from plans_py.reproduce.stages import stages
 
     text = (
         '[experiment]\nenv = "vizdoom"\nseeds = [0]\n[dataset]\nenv = "vizdoom"\nnum_train = 4\nnum_test = 2\n'
-        'num_val = 2\n[train]\narch = "paired"\nsteps = 2\n[infer]\nk = [25]\ntta = "mirror"\n[solve]\n'
+        f'num_val = 2\n[train]\narch = "paired"\nsteps = 2\n[infer]\nk = [25]\n{line}\n[solve]\n'
         'filters = ["none"]\n'
     )
-    path = tmp_path / "tta.toml"
+    path = tmp_path / "reading.toml"
     path.write_text(text)
     listed = {s.name: s for s in stages(load_config(path), tmp_path / "run")}
     network = listed["infer seed 0 k=25"]
-    assert network.command[-4:-2] == ("--tta", "mirror") and network.settings["[infer] tta"] == "mirror"
-    assert "--tta" not in listed["infer oracle k=25"].command
-    assert listed["solve seed_0_k25_none"].settings["[infer] tta"] == "mirror"
+    assert network.command[-2 - len(flags):-2] == flags and network.settings[key] == value
+    assert flags[0] not in listed["infer oracle k=25"].command
+    assert listed["solve seed_0_k25_none"].settings[key] == value
     # Without the key, the settings are those of runs made before it existed.
-    path.write_text(text.replace('tta = "mirror"\n', ""))
-    plain = {s.name: s for s in stages(load_config(path), tmp_path / "run")}
-    untouched = plain["infer seed 0 k=25"]
-    assert "[infer] tta" not in untouched.settings and "--tta" not in untouched.command
+    path.write_text(text.replace(f"{line}\n", ""))
+    untouched = {s.name: s for s in stages(load_config(path), tmp_path / "run")}["infer seed 0 k=25"]
+    assert key not in untouched.settings and flags[0] not in untouched.command
     path.write_text(text.replace('arch = "paired"', 'arch = "plans"'))
-    with pytest.raises(ConfigError, match=r"\[infer\] tta: tta 'mirror' needs a frame-aligned network"):
+    with pytest.raises(ConfigError, match=refused):
+        load_config(path)
+    path.write_text(text.replace(line, line.split(" = ")[0] + ' = "yes"'))
+    with pytest.raises(ConfigError, match=line.split(" = ")[0]):
         load_config(path)
