@@ -412,12 +412,15 @@ TUNABLES: tuple[Tunable, ...] = (
     ),
     Tunable(
         "train.balance_perceptions", False, "val",
-        "plans train DATA --out RUN --config C.toml (vizdoom-medium's [train] table, 1,800 steps, with and without "
-        "balance_perceptions = true), then python benchmarks/tta.py DATA RUN OUT --k 25 (val split)",
+        "python benchmarks/train_variants.py DATA OUT --config configs/vizdoom-medium.toml --variants "
+        "'base=;balanced=balance_perceptions=true' --seeds 1, then python benchmarks/tta.py DATA RUN OUT --k 25 "
+        "(val split; seed 0 at 1,800 steps by plans train with an edited table)",
         _PERCEPTION,
-        "on vizdoom-medium's 100 val programs (one seed, 1,800 steps) the balanced loss cut exact demos from 55.0 to "
-        "45.2 % but raised dynamic filtering from 74 / 57 / 50 to 81 / 64 / 56 (84 / 67 / 58 with the mirror); "
-        "false by default until more seeds and the configs' 2,400 steps confirm it",
+        "on vizdoom-medium's 100 val programs (seed 0, 1,800 steps) the balanced loss cut exact demos from 55.0 to "
+        "45.2 % but raised dynamic filtering from 74 / 57 / 50 to 81 / 64 / 56 (84 / 67 / 58 with the mirror); with "
+        "seed 1 at the configs' 2,400 steps, 56.1 to 46.7 % exact demos and dynamic filtering 80 / 62 / 56 to "
+        "77 / 60 / 53 (78 / 61 / 57 to 82 / 67 / 59 with the mirror). The rule fixed before that run (at least 3 "
+        "more programs both as recorded and mirrored) is not met, so it stays off",
         "neural", "TrainConfig.balance_perceptions (default)",
     ),
     Tunable(
